@@ -1,0 +1,22 @@
+"""Leader-following formation models: geometry, error dynamics, terminal ingredients."""
+
+from __future__ import annotations
+
+from types import MappingProxyType
+
+from formation_mpc.formations.base import FormationModel, check_stability_condition
+from formation_mpc.formations.ll import LLModel
+from formation_mpc.formations.lpsi import LPsiModel
+
+__all__ = ["LLModel", "LPsiModel", "FormationModel", "check_stability_condition", "make_model"]
+
+MODELS = MappingProxyType({"l-psi": LPsiModel, "l-l": LLModel})
+
+
+def make_model(name: str, d: float, desired: object) -> FormationModel:
+    """Build the formation model called ``name`` (``"l-psi"`` or ``"l-l"``)."""
+    try:
+        cls = MODELS[name]
+    except KeyError:
+        raise ValueError(f"model: unknown formation model {name!r}; choose one of {sorted(MODELS)}") from None
+    return cls(d, desired)  # type: ignore[arg-type]
