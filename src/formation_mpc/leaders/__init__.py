@@ -3,5 +3,27 @@
 from __future__ import annotations
 
 from formation_mpc.leaders.base import Leader, LeaderState, LeaderTrack
+from formation_mpc.leaders.paths import (
+    LEADER_PARAMETERS,
+    Circle,
+    Lemniscate,
+    Line,
+    RecordedPath,
+    Sinusoid,
+    Waypoints,
+    make_leader,
+)
 
-__all__ = ["Leader", "LeaderState", "LeaderTrack"]
+__all__ = [
+    "LEADER_PARAMETERS",
+    "Circle",
+    "Leader",
+    "LeaderState",
+    "LeaderTrack",
+    "Lemniscate",
+    "Line",
+    "RecordedPath",
+    "Sinusoid",
+    "Waypoints",
+    "make_leader",
+]
