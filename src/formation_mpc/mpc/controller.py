@@ -1,0 +1,174 @@
+"""``FormationMPC``: the paper's stabilising MPC as a controller with a ``step`` method.
+
+Each step follows eq. 12-13: solve the problem from the constructed guess, apply the first
+interval of the plan, then build the next guess by shifting the plan one interval and filling
+the last interval with the virtual terminal controller ``u = G^-1 K z`` evaluated on the
+predicted terminal state (saturated to the limits). The terminal controller only ever shapes
+this guess; it never drives a robot. The very first guess is zero input.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from typing import Any, Protocol
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from formation_mpc.errors import SingularGeometryError
+from formation_mpc.formations.base import FormationModel
+from formation_mpc.leaders.base import LeaderTrack
+from formation_mpc.mpc.problem import MPCProblem, MPCSettings
+from formation_mpc.mpc.sqp import SolveResult, make_solver
+from formation_mpc.robot import RobotSpec
+
+__all__ = ["FormationMPC", "LeaderPreview", "StepInfo"]
+
+
+class LeaderPreview(Protocol):
+    """Anything that can tell the leader's poses and inputs at given times."""
+
+    def sample(self, times: ArrayLike) -> LeaderTrack:
+        """Leader poses and inputs at ``times``."""
+        ...
+
+
+@dataclass
+class StepInfo:
+    """Diagnostics of one :meth:`FormationMPC.step`.
+
+    Attributes:
+        cost: Cost ``J`` (eq. 9) of the plan applied.
+        iterations: Optimizer iterations.
+        status: Solver status.
+        solve_ms: Wall time spent in ``step`` (ms).
+        terminal_ok: Whether the predicted terminal state lies in the terminal region.
+        predicted_poses: Predicted follower poses at the interval ends, ``(N + 1, nf, 3)``.
+        predicted_errors: Predicted formation errors at the interval ends, ``(N + 1, nz)``.
+        plan: The optimised inputs, ``(N, nf, 2)``.
+        fallback: Which fallback produced the command (``""`` when the optimizer's did).
+    """
+
+    cost: float
+    iterations: int
+    status: str
+    solve_ms: float
+    terminal_ok: bool
+    predicted_poses: NDArray[np.float64]
+    predicted_errors: NDArray[np.float64]
+    plan: NDArray[np.float64]
+    fallback: str = ""
+    extra: dict[str, Any] = field(default_factory=dict)
+
+    def as_row(self) -> dict[str, Any]:
+        """The scalar diagnostics written to ``trajectory.csv``."""
+        return {
+            "cost": self.cost,
+            "iterations": self.iterations,
+            "status": self.status,
+            "solve_ms": self.solve_ms,
+            "terminal_ok": self.terminal_ok,
+        }
+
+
+class FormationMPC:
+    """The paper's MPC for one formation model (l-psi: one follower; l-l: both followers).
+
+    Build it once; call :meth:`step` every ``settings.step`` seconds.
+
+    Args:
+        model: Formation model (carries the desired pattern and ``d``).
+        robot: Followers' limits.
+        settings: MPC settings.
+        solver: Optional solver object with the ``solve`` interface of
+            :mod:`formation_mpc.mpc.sqp` (default: the one ``settings.solver`` names).
+    """
+
+    name = "mpc"
+
+    def __init__(
+        self,
+        model: FormationModel,
+        robot: RobotSpec,
+        settings: MPCSettings,
+        solver: Any = None,
+    ) -> None:
+        self.model = model
+        self.robot = robot
+        self.settings = settings
+        self.problem = MPCProblem(model, robot, settings)
+        self.solver = solver if solver is not None else make_solver(self.problem)
+        self._K = np.asarray(settings.K, dtype=float)
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget the warm start: the next guess is zero input (the paper's first guess)."""
+        self._guess = np.zeros(self.problem.n_u)
+        self.last_result: SolveResult | None = None
+
+    @property
+    def guess(self) -> NDArray[np.float64]:
+        """The constructed guess (eq. 13) the next :meth:`step` starts from, ``(N, nf, 2)``."""
+        return self._guess.reshape(self.problem.N, self.model.n_followers, 2).copy()
+
+    def preview_times(self, t: float) -> NDArray[np.float64]:
+        """Times at which :meth:`step` needs the leader: the quadrature instants of ``[t, t+T]``."""
+        return t + self.problem.quad_offsets
+
+    def step(self, t: float, poses: ArrayLike, leader: LeaderPreview) -> tuple[NDArray[np.float64], StepInfo]:
+        """One control step.
+
+        Args:
+            t: Current time (s).
+            poses: Measured follower poses, ``(n_followers, 3)``.
+            leader: Leader preview (a :class:`~formation_mpc.leaders.Leader`, or any object
+                with ``sample(times) -> LeaderTrack``).
+
+        Returns:
+            The commands ``(n_followers, 2)``, within the robot's limits, and diagnostics.
+        """
+        t_start = time.perf_counter()
+        track = leader.sample(self.preview_times(t))
+        poses_arr = np.asarray(poses, dtype=float).reshape(self.model.n_followers, 3)
+        return self.step_with_track(poses_arr, track, t_start)
+
+    def step_with_track(
+        self, poses: NDArray[np.float64], track: LeaderTrack, t_start: float | None = None
+    ) -> tuple[NDArray[np.float64], StepInfo]:
+        """:meth:`step` with the leader already sampled at :meth:`preview_times`."""
+        t_start = time.perf_counter() if t_start is None else t_start
+        prob = self.problem
+        nf = self.model.n_followers
+        p = prob.pack(poses, track.poses, track.inputs[-1])
+        res = self.solver.solve(self._guess, p, self.settings.max_iterations,
+                                self.settings.max_solve_time)
+        self.last_result = res
+        plan = res.u.reshape(prob.N, nf, 2)
+        pred_poses, pred_err = prob.predict(res.u, p)
+        command = self.robot.saturate(plan[0])
+        self._guess = self._next_guess(plan, pred_poses[-1], track.poses[-1])
+        h = res.h
+        info = StepInfo(
+            cost=res.cost,
+            iterations=res.iterations,
+            status=res.status,
+            solve_ms=(time.perf_counter() - t_start) * 1e3,
+            terminal_ok=bool(np.all(h <= 1e-6)) if h.size else True,
+            predicted_poses=pred_poses,
+            predicted_errors=pred_err,
+            plan=plan,
+        )
+        return command, info
+
+    def _next_guess(
+        self, plan: NDArray[np.float64], terminal_poses: NDArray[np.float64], leader_T: NDArray[np.float64]
+    ) -> NDArray[np.float64]:
+        """Eq. 13: the plan shifted by one interval, the terminal law filling the last one."""
+        try:
+            tail = self.model.terminal_control(leader_T, terminal_poses, self._K)
+        except SingularGeometryError:
+            tail = plan[-1]
+        tail = self.robot.saturate(tail)
+        guess = np.concatenate([plan[1:], tail[None, :, :]], axis=0)
+        return guess.reshape(-1)

@@ -1,0 +1,239 @@
+"""The optimal control problem of the paper (eq. 9-11, 15, 21, 27), built once in CasADi.
+
+Decision variables are the followers' inputs, piecewise constant over the ``N = T / delta``
+intervals of the horizon. The followers' poses are predicted exactly (the closed-form arc
+of a constant input, :func:`formation_mpc.robot.arc_step_sym`) and the formation error is
+formed from them and the leader's previewed poses with the model's own geometry; this is the
+error model ``z' = -G u + F u_i`` integrated exactly, and it also closes for the l-l model,
+whose error equations alone do not (MODEL_NOTES). The stage cost ``z'Pz`` is integrated over
+each interval with Simpson's rule (start, middle and end of the interval), so the cost is
+written as a sum of squares ``J = ||r(u)||^2``:
+
+    J = 1/2 z_N' S z_N + sum_k w_k z(tau_k)' P z(tau_k),   w_k: Simpson weights
+
+and the terminal region is ``h(z_N, psi_N, w_i(t + T)) <= 0``.
+
+The parameter vector holds everything that changes from step to step: the followers'
+measured poses, the leader's poses at the ``2N + 1`` quadrature instants, the leader's input
+at ``t + T`` and the desired pattern. :class:`MPCProblem` is the description; solvers
+(:mod:`formation_mpc.mpc.sqp`) take it as it is.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from formation_mpc.errors import ConfigurationError
+from formation_mpc.formations.base import FormationModel, check_stability_condition
+from formation_mpc.robot import RobotSpec, arc_step_sym
+
+__all__ = ["MPCProblem", "MPCSettings"]
+
+
+@dataclass(frozen=True)
+class MPCSettings:
+    """Settings of the paper's MPC (section 5 values as defaults).
+
+    Attributes:
+        horizon: Prediction horizon ``T`` (s).
+        step: Control interval ``delta`` (s); must divide ``horizon``.
+        max_iterations: Optimizer iterations per step (the paper: 5).
+        P: Stage weights (diagonal), one per formation state.
+        S: Terminal weights (diagonal).
+        K: Terminal-controller gains (diagonal).
+        terminal_region: Whether the terminal-region constraint is imposed.
+        solver: ``"sqp"`` (Gauss-Newton SQP, the default) or ``"ipopt"``.
+        max_solve_time: Optional per-step time budget (s).
+    """
+
+    horizon: float = 2.0
+    step: float = 0.2
+    max_iterations: int = 5
+    P: tuple[float, ...] = (0.5, 0.5)
+    S: tuple[float, ...] = (1.0, 1.0)
+    K: tuple[float, ...] = (0.8, 0.8)
+    terminal_region: bool = True
+    solver: str = "sqp"
+    max_solve_time: float | None = None
+
+    @property
+    def n_intervals(self) -> int:
+        """``N = horizon / step`` (validated to be a whole number)."""
+        return int(round(self.horizon / self.step))
+
+    def validate(self, nz: int) -> None:
+        """Raise :class:`ConfigurationError` naming the first bad setting."""
+        if not (np.isfinite(self.horizon) and self.horizon > 0):
+            raise ConfigurationError("mpc.horizon", f"must be > 0 s, got {self.horizon}")
+        if not (np.isfinite(self.step) and self.step > 0):
+            raise ConfigurationError("mpc.step", f"must be > 0 s, got {self.step}")
+        ratio = self.horizon / self.step
+        if abs(ratio - round(ratio)) > 1e-9 * max(1.0, ratio) or round(ratio) < 1:
+            raise ConfigurationError(
+                "mpc.step", f"must divide horizon={self.horizon} into whole intervals, got {self.step}"
+            )
+        if int(self.max_iterations) != self.max_iterations or self.max_iterations < 1:
+            raise ConfigurationError("mpc.max_iterations", f"must be an integer >= 1, got {self.max_iterations}")
+        for name in ("P", "S", "K"):
+            vals = getattr(self, name)
+            if len(vals) != nz:
+                raise ConfigurationError(f"mpc.{name}", f"needs {nz} values, got {len(vals)}")
+        if self.solver not in ("sqp", "ipopt"):
+            raise ConfigurationError("mpc.solver", f"must be 'sqp' or 'ipopt', got {self.solver!r}")
+        if self.max_solve_time is not None and not (self.max_solve_time > 0):
+            raise ConfigurationError("mpc.max_solve_time", f"must be > 0 s, got {self.max_solve_time}")
+        check_stability_condition(self.P, self.S, self.K)
+        if nz == 4 and abs(self.S[0] - self.S[2]) > 1e-12:
+            raise ConfigurationError(
+                "mpc.S", f"the l-l terminal region (eq. 27) needs S[0] == S[2], got {list(self.S)}"
+            )
+
+
+class MPCProblem:
+    """The paper's optimal control problem for one formation model, as CasADi functions.
+
+    Attributes:
+        model: The formation model.
+        robot: Limits and hand-point offset of the followers.
+        settings: The MPC settings.
+        N: Number of control intervals.
+        n_u: Number of decision variables (``N * nu``).
+        n_h: Number of terminal-region constraints (0 when disabled).
+        quad_offsets: Offsets from ``t`` of the leader samples the problem needs (``2N + 1``).
+        lbu, ubu: Bounds of the decision vector.
+        residual_fn: ``(u, p) -> r`` with ``J = ||r||^2``.
+        linearize_fn: ``(u, p) -> (r, dr/du, h, dh/du)``.
+        merit_parts_fn: ``(u, p) -> (J, h)``.
+        predict_fn: ``(u, p) -> (poses at nodes (3nf x N+1), z at nodes (nz x N+1))``.
+    """
+
+    def __init__(self, model: FormationModel, robot: RobotSpec, settings: MPCSettings) -> None:
+        settings.validate(model.nz)
+        self.model = model
+        self.robot = robot
+        self.settings = settings
+        self.N = settings.n_intervals
+        self.dt = settings.horizon / self.N
+        nu, nf, nz = model.nu, model.n_followers, model.nz
+        self.n_u = self.N * nu
+        self.n_h = 3 if settings.terminal_region else 0
+        self.quad_offsets = np.arange(2 * self.N + 1) * (self.dt / 2.0)
+        self.lbu = np.tile(np.tile(robot.lower, nf), self.N)
+        self.ubu = np.tile(np.tile(robot.upper, nf), self.N)
+        self.n_p = 3 * nf + 3 * (2 * self.N + 1) + 2 + nz
+        self._build()
+
+    # ------------------------------------------------------------ parameters
+    def pack(
+        self,
+        poses: ArrayLike,
+        leader_poses: ArrayLike,
+        leader_input_T: ArrayLike,
+        desired: ArrayLike | None = None,
+    ) -> NDArray[np.float64]:
+        """Build the parameter vector.
+
+        Args:
+            poses: Followers' measured poses ``(n_followers, 3)``.
+            leader_poses: Leader poses at ``t + quad_offsets``, ``(2N + 1, 3)``.
+            leader_input_T: Leader input ``[v, w]`` at ``t + T``.
+            desired: Desired pattern (default: the model's).
+        """
+        des = self.model.desired if desired is None else np.asarray(desired, dtype=float)
+        lp = np.asarray(leader_poses, dtype=float)
+        if lp.shape != (2 * self.N + 1, 3):
+            raise ValueError(f"leader_poses: expected shape {(2 * self.N + 1, 3)}, got {lp.shape}")
+        return np.concatenate([
+            np.asarray(poses, dtype=float).reshape(-1),
+            lp.reshape(-1),
+            np.asarray(leader_input_T, dtype=float).reshape(2),
+            des.reshape(-1),
+        ])
+
+    # ---------------------------------------------------------------- build
+    def _build(self) -> None:
+        m, s = self.model, self.settings
+        N, dt, nf, nu, nz = self.N, self.dt, m.n_followers, m.nu, m.nz
+        u = ca.SX.sym("u", self.n_u)
+        p = ca.SX.sym("p", self.n_p)
+        poses0 = p[: 3 * nf]
+        off = 3 * nf
+        leader_q = [p[off + 3 * k : off + 3 * k + 3] for k in range(2 * N + 1)]
+        off += 3 * (2 * N + 1)
+        leader_u_T = p[off : off + 2]
+        desired = p[off + 2 : off + 2 + nz]
+
+        sqrtP = np.sqrt(np.asarray(s.P, dtype=float))
+        sqrtS = np.sqrt(0.5 * np.asarray(s.S, dtype=float))
+        simpson = np.zeros(2 * N + 1)
+        simpson[0::2] = 2.0 * dt / 6.0
+        simpson[1::2] = 4.0 * dt / 6.0
+        simpson[0] = simpson[-1] = dt / 6.0
+        self.quad_weights = simpson
+
+        def error(k: int, poses: ca.SX) -> ca.SX:
+            return m.error_fn(leader_q[k], poses, desired)
+
+        residuals = []
+        node_poses = [poses0]
+        node_z = []
+        poses = poses0
+        z0 = error(0, poses)
+        node_z.append(z0)
+        residuals.append(np.sqrt(simpson[0]) * sqrtP * z0)
+        for n in range(N):
+            un = u[n * nu : (n + 1) * nu]
+            mids, ends = [], []
+            for f in range(nf):
+                pf = poses[3 * f : 3 * f + 3]
+                uf = un[2 * f : 2 * f + 2]
+                mids.append(arc_step_sym(pf, uf, dt / 2.0))
+                ends.append(arc_step_sym(pf, uf, dt))
+            mid = ca.vertcat(*mids)
+            poses = ca.vertcat(*ends)
+            z_mid = error(2 * n + 1, mid)
+            z_end = error(2 * n + 2, poses)
+            residuals.append(np.sqrt(simpson[2 * n + 1]) * sqrtP * z_mid)
+            residuals.append(np.sqrt(simpson[2 * n + 2]) * sqrtP * z_end)
+            node_poses.append(poses)
+            node_z.append(z_end)
+        zN = node_z[-1]
+        residuals.append(sqrtS * zN)
+        r = ca.vertcat(*residuals)
+        if self.n_h:
+            h = m.region_fn(leader_q[-1], poses, leader_u_T, desired)
+        else:
+            h = ca.SX(0, 1)
+        J = ca.sumsqr(r)
+        self.n_r = r.shape[0]
+        self.residual_fn = ca.Function("residual", [u, p], [r])
+        self.linearize_fn = ca.Function(
+            "linearize", [u, p], [r, ca.jacobian(r, u), h, ca.jacobian(h, u)]
+        )
+        self.merit_parts_fn = ca.Function("merit_parts", [u, p], [J, h])
+        self.predict_fn = ca.Function(
+            "predict", [u, p], [ca.horzcat(*node_poses), ca.horzcat(*node_z)]
+        )
+        self.nlp = {"x": u, "p": p, "f": J, "g": h}
+
+    # ------------------------------------------------------------- helpers
+    def cost(self, u: ArrayLike, p: ArrayLike) -> float:
+        """The cost ``J`` (eq. 9) of a plan."""
+        J, _ = self.merit_parts_fn(np.asarray(u, dtype=float), np.asarray(p, dtype=float))
+        return float(J)
+
+    def region_values(self, u: ArrayLike, p: ArrayLike) -> NDArray[np.float64]:
+        """Terminal-region constraint values of a plan (empty when disabled)."""
+        _, h = self.merit_parts_fn(np.asarray(u, dtype=float), np.asarray(p, dtype=float))
+        return np.asarray(h, dtype=float).reshape(-1)
+
+    def predict(self, u: ArrayLike, p: ArrayLike) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """Predicted follower poses ``(N + 1, n_followers, 3)`` and errors ``(N + 1, nz)``."""
+        P, Z = self.predict_fn(np.asarray(u, dtype=float), np.asarray(p, dtype=float))
+        nf = self.model.n_followers
+        poses = np.asarray(P).T.reshape(self.N + 1, nf, 3)
+        return poses, np.asarray(Z).T

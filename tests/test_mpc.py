@@ -1,0 +1,186 @@
+"""The MPC against independent routes: a second solver, the error model, the warm start."""
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from formation_mpc.build import build_controller, build_model
+from formation_mpc.errors import ConfigurationError
+from formation_mpc.formations import LPsiModel
+from formation_mpc.leaders.paths import Circle
+from formation_mpc.mpc import FormationMPC, GaussNewtonSQP, IpoptSolver, MPCSettings
+from formation_mpc.robot import RobotSpec
+from formation_mpc.scenarios import load_scenario
+
+
+def problem_at_start(name, **overrides):
+    sc = load_scenario(name)
+    ctrl = build_controller(sc, **overrides)
+    leader = sc.build_leader()
+    track = leader.sample(ctrl.preview_times(0.0))
+    p = ctrl.problem.pack(sc.initial_poses, track.poses, track.inputs[-1])
+    return sc, ctrl, p
+
+
+# The problem is non-convex; on figures 5 and 8 the two solvers reach different local minima
+# from the zero guess, so the agreement check uses the scenarios where the minimum is shared.
+@pytest.mark.parametrize("name", ["paper-fig2", "paper-fig3", "paper-fig7", "paper-fig9"])
+def test_sqp_and_ipopt_agree_on_the_optimal_first_command(name):
+    _, ctrl, p = problem_at_start(name)
+    prob = ctrl.problem
+    a = GaussNewtonSQP(prob, tol=1e-12).solve(np.zeros(prob.n_u), p, 300)
+    b = IpoptSolver(prob, tol=1e-12).solve(np.zeros(prob.n_u), p, 3000)
+    assert b.status == "Solve_Succeeded"
+    nu = ctrl.model.nu
+    # IPOPT's tol 1e-12 and SQP's step tolerance leave the first command determined to ~1e-7;
+    # 1e-5 is a margin of 100 over the differences measured (<= 2e-8).
+    assert np.max(np.abs(a.u[:nu] - b.u[:nu])) < 1e-5
+    assert a.cost == pytest.approx(b.cost, rel=1e-7)
+    assert np.all(a.h <= 1e-8) and np.all(b.h <= 1e-7)
+
+
+def rk4_lpsi_error_model(model, z0, phi0, plan, leader, t0, dt, substeps=200):
+    """Integrate the l-psi error model z' = -G u + F u_i, phi' = w_i - w_j on its own states.
+
+    This route never forms a follower pose: it is independent of the prediction in
+    MPCProblem, which goes through the robots' kinematics.
+    """
+    ld, psid = model.desired
+    d = model.d
+
+    def f(t, x, u):
+        z1, z2, phi = x
+        l, psi = ld - z1, psid - z2
+        g = phi + psi
+        G = np.array([[np.cos(g), d * np.sin(g)], [-np.sin(g) / l, d * np.cos(g) / l]])
+        F = np.array([[np.cos(psi), 0.0], [-np.sin(psi) / l, 1.0]])
+        ui = leader.state(t).input
+        return np.array([*(-G @ u + F @ ui), ui[1] - u[1]])
+
+    x = np.array([*z0, phi0], dtype=float)
+    out = [x[:2].copy()]
+    h = dt / substeps
+    t = t0
+    for u in plan:
+        for _ in range(substeps):
+            k1 = f(t, x, u)
+            k2 = f(t + h / 2, x + h / 2 * k1, u)
+            k3 = f(t + h / 2, x + h / 2 * k2, u)
+            k4 = f(t + h, x + h * k3, u)
+            x = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+            t += h
+        out.append(x[:2].copy())
+    return np.array(out)
+
+
+def test_prediction_equals_error_model_integration(rng):
+    sc, ctrl, p = problem_at_start("paper-fig2")
+    prob = ctrl.problem
+    leader = sc.build_leader()
+    plan = rng.uniform(prob.lbu, prob.ubu).reshape(prob.N, 2)
+    _, Z = prob.predict(plan.ravel(), p)
+    lp = leader.state(0.0).pose
+    z0 = ctrl.model.error(lp, sc.initial_poses)
+    phi0 = lp[2] - sc.initial_poses[0, 2]
+    Z2 = rk4_lpsi_error_model(ctrl.model, z0, phi0, plan, leader, 0.0, prob.dt)
+    # RK4 with 200 substeps of 1 ms: local error ~ h^5 * |f^(5)|, far below 1e-9 overall.
+    assert np.max(np.abs(Z - Z2)) < 1e-8
+
+
+def test_integrated_stage_cost_matches_fine_quadrature(rng):
+    sc, ctrl, p = problem_at_start("paper-fig7")
+    prob = ctrl.problem
+    leader = sc.build_leader()
+    model = ctrl.model
+    plan = rng.uniform(prob.lbu, prob.ubu)
+    # Fine reference: trapezoid over 2000 samples per interval with exact arcs.
+    from formation_mpc.robot import arc_step
+
+    n_sub = 2000
+    poses = sc.initial_poses.copy()
+    total = 0.0
+    Pm = np.diag(ctrl.settings.P)
+    for k, u in enumerate(plan.reshape(prob.N, 2, 2)):
+        taus = np.linspace(0, prob.dt, n_sub + 1)
+        vals = []
+        for tau in taus:
+            z = model.error(leader.state(k * prob.dt + tau).pose, arc_step(poses, u, tau))
+            vals.append(z @ Pm @ z)
+        total += np.trapezoid(vals, taus)
+        poses = arc_step(poses, u, prob.dt)
+    zN = model.error(leader.state(prob.N * prob.dt).pose, poses)
+    total += 0.5 * zN @ np.diag(ctrl.settings.S) @ zN
+    # Simpson per 0.2 s interval: error ~ dt^5/2880 * |(z'Pz)''''| per interval; measured
+    # relative differences are ~1e-5. The trapezoid reference itself is good to ~1e-8.
+    assert prob.cost(plan, p) == pytest.approx(total, rel=1e-3)
+
+
+def test_first_guess_is_zero_and_warm_start_is_eq13():
+    sc, ctrl, _ = problem_at_start("paper-fig2")
+    leader = sc.build_leader()
+    assert np.all(ctrl.guess == 0.0)
+    received = []
+    inner = ctrl.solver
+
+    class Spy:
+        def solve(self, u0, p, max_iterations, time_budget=None):
+            received.append(np.array(u0))
+            return inner.solve(u0, p, max_iterations, time_budget)
+
+    ctrl.solver = Spy()
+    _, info = ctrl.step(0.0, sc.initial_poses, leader)
+    assert np.all(received[0] == 0.0)
+    plan = info.plan
+    # Eq. 13: shift by one interval, fill the last with the saturated terminal law at the
+    # predicted terminal state (leader at t + T).
+    tail = ctrl.model.terminal_control(leader.state(ctrl.settings.horizon).pose,
+                                       info.predicted_poses[-1], ctrl.settings.K)
+    expected = np.concatenate([plan[1:], ctrl.robot.saturate(tail)[None]], axis=0)
+    assert np.array_equal(ctrl.guess, expected)
+    ctrl.step(0.2, sc.initial_poses, leader)
+    assert np.array_equal(received[1], expected.ravel())
+
+
+def test_terminal_region_constraint_is_active_exactly_when_enabled():
+    # From this start, found by a search over a few poses, the unconstrained optimum ends outside
+    # the region (h up to 0.029; measured);
+    # constrained, it ends inside (l~ cos(psi) <= 0 etc.).
+    model = LPsiModel(0.1, [0.5, np.pi])
+    robot = RobotSpec()
+    leader = Circle(radius=0.8, rate=0.5)
+    poses = np.array([[0.5, -0.5, np.pi]])
+    results = {}
+    for enabled in (True, False):
+        ctrl = FormationMPC(model, robot, MPCSettings(terminal_region=enabled))
+        assert ctrl.problem.n_h == (3 if enabled else 0)
+        tr = leader.sample(ctrl.preview_times(0.0))
+        p = ctrl.problem.pack(poses, tr.poses, tr.inputs[-1])
+        res = GaussNewtonSQP(ctrl.problem, tol=1e-12).solve(np.zeros(ctrl.problem.n_u), p, 300)
+        h = FormationMPC(model, robot, MPCSettings(terminal_region=True)).problem.region_values(res.u, p)
+        results[enabled] = (res, h)
+    res_on, h_on = results[True]
+    res_off, h_off = results[False]
+    assert np.max(h_off) > 1e-3  # the region binds: without it the plan leaves it
+    assert np.max(h_on) <= 1e-8
+    assert res_on.cost > res_off.cost  # the constraint costs something
+
+
+def test_step_must_divide_horizon():
+    with pytest.raises(ConfigurationError, match=r"mpc\.step"):
+        FormationMPC(LPsiModel(0.1, [0.5, np.pi]), RobotSpec(), MPCSettings(horizon=2.0, step=0.3))
+
+
+@given(
+    x=st.floats(-2, 2), y=st.floats(-2, 2), th=st.floats(-np.pi, np.pi), t=st.floats(0, 20),
+    it=st.integers(1, 5), region=st.booleans(),
+)
+@settings(max_examples=25, deadline=None)
+def test_commands_stay_in_U_for_random_states(x, y, th, t, it, region):
+    sc = load_scenario("paper-fig2")
+    model = build_model(sc)
+    ctrl = FormationMPC(model, sc.robot_spec(), MPCSettings(max_iterations=it, terminal_region=region))
+    u, info = ctrl.step(t, np.array([[x, y, th]]), sc.build_leader())
+    assert sc.robot_spec().contains(u)
+    assert np.all(np.isfinite(ctrl.guess))
+    assert sc.robot_spec().contains(ctrl.guess)
