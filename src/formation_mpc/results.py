@@ -48,6 +48,7 @@ class SimResult:
         status: ``"completed"``, ``"failed"`` or ``"interrupted"``.
         reason: Why a run stopped early (empty when completed).
         controller: Name of the controller that produced the commands.
+        stage_weights: Diagonal of ``P``, for the closed-loop cost ``sum step z'Pz``.
     """
 
     name: str
@@ -68,6 +69,7 @@ class SimResult:
     status: str = "completed"
     reason: str = ""
     controller: str = ""
+    stage_weights: list[float] = field(default_factory=list)
 
     @property
     def errors(self) -> NDArray[np.float64]:

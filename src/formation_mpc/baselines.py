@@ -1,0 +1,62 @@
+"""Controllers to compare the MPC against.
+
+:class:`FeedbackLinearization` is the input-output linearising law of the leader-following
+literature, ``u = G^-1 (F u_i + K z)``, which makes ``z' = -K z`` wherever ``G`` is
+invertible and the result is within the limits; here it is saturated to the limits.
+"""
+
+from __future__ import annotations
+
+import time
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from formation_mpc.formations.base import FormationModel
+from formation_mpc.mpc.controller import LeaderPreview
+from formation_mpc.robot import RobotSpec
+
+__all__ = ["FeedbackLinearization"]
+
+
+class FeedbackLinearization:
+    """Saturated feedback-linearising formation controller ``u = sat(G^-1 (F u_i + K z))``.
+
+    Args:
+        model: Formation model.
+        robot: Followers' limits.
+        K: Gains (diagonal), one per formation state.
+    """
+
+    name = "fl"
+
+    def __init__(self, model: FormationModel, robot: RobotSpec, K: ArrayLike) -> None:
+        self.model = model
+        self.robot = robot
+        self.K = np.diag(np.asarray(K, dtype=float))
+
+    def reset(self) -> None:
+        """Nothing to forget: the law is static."""
+
+    def step(self, t: float, poses: ArrayLike, leader: LeaderPreview) -> tuple[NDArray[np.float64], dict[str, Any]]:
+        """Commands ``(n_followers, 2)`` within the limits, and diagnostics."""
+        t0 = time.perf_counter()
+        track = leader.sample([t])
+        lp, ui = track.poses[0], track.inputs[0]
+        m = self.model
+        status = "ok"
+        try:
+            Gm = m.G(lp, poses)
+            rhs = m.F(lp, poses) @ ui + self.K @ m.error(lp, poses)
+            if abs(float(m.singularity_fn(lp, np.asarray(poses).reshape(-1), m.desired))) < 1e-6:
+                raise np.linalg.LinAlgError("singular G")
+            u = np.linalg.solve(Gm, rhs).reshape(m.n_followers, 2)
+            if not np.all(np.isfinite(u)):
+                raise np.linalg.LinAlgError("non-finite input")
+        except np.linalg.LinAlgError as exc:
+            u = np.zeros((m.n_followers, 2))
+            status = f"stop: {exc}"
+        cmd = self.robot.saturate(u)
+        info = {"status": status, "solve_ms": (time.perf_counter() - t0) * 1e3}
+        return cmd, info

@@ -1,0 +1,54 @@
+"""Turn a validated scenario into the objects that run it: model, settings, controller."""
+
+from __future__ import annotations
+
+from types import MappingProxyType
+from typing import Any
+
+from formation_mpc.baselines import FeedbackLinearization
+from formation_mpc.formations import FormationModel, make_model
+from formation_mpc.mpc import FormationMPC, MPCSettings
+
+__all__ = ["CONTROLLERS", "build_controller", "build_model", "build_settings"]
+
+#: Controllers selectable by name (``--controller``).
+CONTROLLERS = MappingProxyType({
+    "mpc": "the paper's stabilising MPC (eq. 9-13)",
+    "fl": "saturated feedback linearisation u = sat(G^-1 (F u_i + K z))",
+})
+
+
+def build_model(scenario: Any) -> FormationModel:
+    """The scenario's formation model with its desired pattern and hand-point offset."""
+    return make_model(scenario.model, scenario.robot.d, scenario.desired)
+
+
+def build_settings(scenario: Any, **overrides: Any) -> MPCSettings:
+    """:class:`MPCSettings` from the scenario's ``mpc`` block, with optional overrides."""
+    m = scenario.mpc
+    values = {
+        "horizon": float(m.horizon),
+        "step": float(m.step),
+        "max_iterations": int(m.max_iterations),
+        "P": tuple(float(x) for x in m.P),
+        "S": tuple(float(x) for x in m.S),
+        "K": tuple(float(x) for x in m.K),
+        "terminal_region": bool(m.terminal_region),
+        "solver": str(getattr(m, "solver", "sqp")),
+        "max_solve_time": getattr(m, "max_solve_time", None),
+    }
+    values.update(overrides)
+    return MPCSettings(**values)
+
+
+def build_controller(
+    scenario: Any, kind: str = "mpc", *, model: FormationModel | None = None, **overrides: Any
+) -> FormationMPC | FeedbackLinearization:
+    """A controller for the scenario: ``"mpc"`` (the paper's) or ``"fl"`` (the baseline)."""
+    model = model or build_model(scenario)
+    robot = scenario.robot_spec()
+    if kind == "mpc":
+        return FormationMPC(model, robot, build_settings(scenario, **overrides))
+    if kind == "fl":
+        return FeedbackLinearization(model, robot, scenario.mpc.K)
+    raise ValueError(f"controller: unknown controller {kind!r}; choose one of {sorted(CONTROLLERS)}")

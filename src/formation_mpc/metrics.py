@@ -1,0 +1,104 @@
+"""Scalar measures of a closed-loop run (``metrics.json``)."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from formation_mpc.results import SimResult
+
+__all__ = ["FOLLOWER_STATES", "THRESHOLDS", "closed_loop_cost", "compute_metrics", "settling_time"]
+
+#: Settling thresholds of the MPC issue: |l~| < 0.02 m, |psi~| < 0.05 rad.
+THRESHOLDS = (0.02, 0.05)
+
+#: Which formation states belong to which follower, per model.
+FOLLOWER_STATES = {"l-psi": ((0, 1),), "l-l": ((0, 1), (2, 3))}
+
+
+def _thresholds(angle_states: list[bool], idx: tuple[int, ...]) -> NDArray[np.float64]:
+    return np.array([THRESHOLDS[1] if angle_states[i] else THRESHOLDS[0] for i in idx])
+
+
+def settling_time(times: NDArray[np.float64], errors: NDArray[np.float64], thresholds: NDArray[np.float64]) -> float | None:
+    """First time after which every ``|error| < threshold`` up to the end (``None`` if never)."""
+    inside = np.all(np.abs(errors) < thresholds[None, :], axis=1)
+    if not inside[-1]:
+        return None
+    outside = np.nonzero(~inside)[0]
+    k = 0 if outside.size == 0 else int(outside[-1]) + 1
+    return float(times[k])
+
+
+def compute_metrics(result: SimResult) -> dict[str, Any]:
+    """Per-follower error and command statistics, solver statistics and the run's status."""
+    errs = result.errors
+    times = result.times
+    lim = result.limits
+    out: dict[str, Any] = {
+        "scenario": result.name,
+        "controller": result.controller,
+        "model": result.model,
+        "status": result.status,
+        "reason": result.reason,
+        "steps": len(result.commands),
+        "duration": float(times[-1]) if len(times) else 0.0,
+        "thresholds": {"distance_m": THRESHOLDS[0], "angle_rad": THRESHOLDS[1]},
+        "closed_loop_cost": closed_loop_cost(result),
+        "followers": {},
+    }
+    for f, idx in enumerate(FOLLOWER_STATES[result.model]):
+        names = [result.state_names[i] for i in idx]
+        e = errs[:, list(idx)]
+        thr = _thresholds(result.angle_states, idx)
+        cmds = result.commands[:, f, :] if len(result.commands) else np.zeros((0, 2))
+        tail = times >= times[-1] - 10.0 if len(times) else np.zeros(0, bool)
+        entry: dict[str, Any] = {
+            "states": names,
+            "final_error": dict(zip(names, np.abs(e[-1]).tolist(), strict=True)),
+            "rms_error": dict(zip(names, np.sqrt(np.mean(e**2, axis=0)).tolist(), strict=True)),
+            "max_error": dict(zip(names, np.max(np.abs(e), axis=0).tolist(), strict=True)),
+            "max_error_last_10s": dict(zip(names, np.max(np.abs(e[tail]), axis=0).tolist(), strict=True)),
+            "settling_time": settling_time(times, e, thr),
+        }
+        if len(cmds):
+            entry["commands"] = {
+                "v_min": float(cmds[:, 0].min()), "v_max": float(cmds[:, 0].max()),
+                "w_min": float(cmds[:, 1].min()), "w_max": float(cmds[:, 1].max()),
+                "limits": {"v_min": lim["v_min"], "v_max": lim["v_max"], "w_max": lim["w_max"]},
+                "within_limits": bool(
+                    cmds[:, 0].min() >= lim["v_min"] - 1e-12 and cmds[:, 0].max() <= lim["v_max"] + 1e-12
+                    and np.abs(cmds[:, 1]).max() <= lim["w_max"] + 1e-12
+                ),
+            }
+        out["followers"][result.follower_names[f]] = entry
+    diag = result.diagnostics
+    if "solve_ms" in diag and len(diag["solve_ms"]):
+        ms = np.asarray(diag["solve_ms"], dtype=float)
+        out["solve_ms"] = {"median": float(np.median(ms)), "p95": float(np.percentile(ms, 95)),
+                           "max": float(ms.max()), "total": float(ms.sum())}
+    if "iterations" in diag and len(diag["iterations"]):
+        its = np.asarray(diag["iterations"], dtype=float)
+        out["iterations"] = {"mean": float(its.mean()), "max": int(its.max())}
+    if "terminal_ok" in diag and len(diag["terminal_ok"]):
+        ok = np.asarray(diag["terminal_ok"], dtype=bool)
+        out["terminal_region_held"] = {"steps": int(ok.sum()), "of": len(ok)}
+    if "status" in diag and len(diag["status"]):
+        vals, counts = np.unique(np.asarray(diag["status"], dtype=str), return_counts=True)
+        out["solver_status"] = {str(v): int(c) for v, c in zip(vals, counts, strict=True)}
+    if "fallback" in diag:
+        fb = [x for x in diag["fallback"] if x]
+        vals, counts = np.unique(np.asarray(fb, dtype=str), return_counts=True) if fb else ([], [])
+        out["fallbacks"] = {str(v): int(c) for v, c in zip(vals, counts, strict=True)}
+    return out
+
+
+def closed_loop_cost(result: SimResult) -> float:
+    """``sum_k step * z_k' P z_k`` over the step instants (the issue's closed-loop cost)."""
+    P = np.asarray(result.stage_weights, dtype=float)
+    e = result.errors[: len(result.commands)]
+    if P.shape != (e.shape[1],):
+        return float("nan")
+    return float(result.step * np.sum(e**2 * P[None, :]))

@@ -1,0 +1,175 @@
+"""Closed-loop simulation: plant unicycles, the virtual leader and a controller.
+
+The plant integrates each follower exactly (the closed-form arc of the input held over a
+step). Every ``step`` seconds the controller gets the followers' poses and the leader's
+preview and returns commands; the simulator passes them through the robot's limits once
+more before applying them, so no command outside ``U`` ever reaches a robot.
+
+A run that fails or is interrupted midway returns what it computed, with ``status`` and
+``reason`` saying why it stopped.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any, Protocol
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from formation_mpc.formations.base import FormationModel
+from formation_mpc.leaders.base import Leader
+from formation_mpc.results import DIAGNOSTIC_COLUMNS, SimResult
+from formation_mpc.robot import RobotSpec, arc_step
+
+__all__ = ["Controller", "closed_loop", "simulate"]
+
+
+class Controller(Protocol):
+    """What the simulator drives: ``step(t, poses, leader) -> (commands, diagnostics)``."""
+
+    name: str
+
+    def reset(self) -> None:
+        """Forget internal state before a run."""
+        ...
+
+    def step(self, t: float, poses: NDArray[np.float64], leader: Leader) -> tuple[NDArray[np.float64], Any]:
+        """Commands ``(n_followers, 2)`` and diagnostics (a mapping or an object with ``as_row``)."""
+        ...
+
+
+def _diag_row(info: Any) -> dict[str, Any]:
+    if hasattr(info, "as_row"):
+        row = dict(info.as_row())
+        if getattr(info, "fallback", ""):
+            row["fallback"] = info.fallback
+        return row
+    if isinstance(info, dict):
+        return {k: v for k, v in info.items() if np.isscalar(v)}
+    return {}
+
+
+def closed_loop(
+    *,
+    model: FormationModel,
+    robot: RobotSpec,
+    leader: Leader,
+    initial_poses: ArrayLike,
+    duration: float,
+    step: float,
+    controller: Controller,
+    name: str = "",
+    follower_names: list[str] | None = None,
+    stage_weights: ArrayLike | None = None,
+    progress: Callable[[int, int], None] | None = None,
+) -> SimResult:
+    """Run ``controller`` in closed loop and return the record of the run.
+
+    Args:
+        model: Formation model (measures the formation states).
+        robot: Followers' limits; every command is clipped into them before it is applied.
+        leader: The virtual leader.
+        initial_poses: Followers' poses at ``t = 0``, ``(n_followers, 3)``; they start at rest.
+        duration: Simulated time (s); ``round(duration / step)`` steps are run.
+        step: Control interval (s).
+        controller: The controller.
+        name: Scenario name for the record.
+        follower_names: Follower names (default ``j``, ``k``, ...).
+        stage_weights: Diagonal of ``P`` for the closed-loop cost.
+        progress: Called as ``progress(k, n_steps)`` after each step.
+    """
+    nf = model.n_followers
+    poses = np.asarray(initial_poses, dtype=float).reshape(nf, 3).copy()
+    names = follower_names or ["j", "k", "l", "m"][:nf]
+    n_steps = int(round(duration / step))
+    times: list[float] = []
+    f_poses: list[NDArray[np.float64]] = []
+    commands: list[NDArray[np.float64]] = []
+    diags: dict[str, list[Any]] = {}
+    status, reason = "completed", ""
+    controller.reset()
+    k = 0
+    try:
+        for k in range(n_steps):
+            t = k * step
+            times.append(t)
+            f_poses.append(poses.copy())
+            u, info = controller.step(t, poses, leader)
+            cmd = robot.saturate(np.asarray(u, dtype=float).reshape(nf, 2))
+            row = _diag_row(info)
+            for key in list(diags) + [c for c in row if c not in diags]:
+                diags.setdefault(key, [""] * len(commands)).append(row.get(key, ""))
+            commands.append(cmd)
+            poses = arc_step(poses, cmd, step)
+            if progress is not None:
+                progress(k + 1, n_steps)
+        k = n_steps
+    except KeyboardInterrupt:
+        status, reason = "interrupted", f"interrupted by the user at t = {k * step:.3f} s"
+    except Exception as exc:  # a failed run still returns what it computed
+        status, reason = "failed", f"{type(exc).__name__} at t = {k * step:.3f} s: {exc}"
+    # Drop a sample whose command was never computed; then add the final poses.
+    del times[len(commands):]
+    del f_poses[len(commands):]
+    times.append(len(commands) * step)
+    f_poses.append(poses.copy())
+    t_arr = np.asarray(times)
+    track = leader.sample(t_arr)
+    states = np.array([model.states(track.poses[i], f_poses[i]) for i in range(len(t_arr))])
+    ordered = {c: diags[c] for c in DIAGNOSTIC_COLUMNS if c in diags}
+    ordered.update({c: v for c, v in diags.items() if c not in ordered})
+    return SimResult(
+        name=name,
+        model=model.name,
+        step=step,
+        times=t_arr,
+        leader_poses=track.poses,
+        leader_inputs=track.inputs,
+        follower_names=list(names),
+        follower_poses=np.asarray(f_poses),
+        commands=np.asarray(commands).reshape(len(commands), nf, 2),
+        state_names=list(model.state_names),
+        angle_states=list(model.angle_states),
+        states=states,
+        desired=model.desired.copy(),
+        limits={"v_min": robot.v_min, "v_max": robot.v_max, "w_max": robot.w_max, "d": robot.d},
+        diagnostics=ordered,
+        status=status,
+        reason=reason,
+        controller=getattr(controller, "name", type(controller).__name__),
+        stage_weights=[] if stage_weights is None else [float(x) for x in np.ravel(stage_weights)],
+    )
+
+
+def simulate(
+    scenario: Any,
+    controller: Controller | str = "mpc",
+    *,
+    progress: Callable[[int, int], None] | None = None,
+) -> SimResult:
+    """Run a scenario in closed loop.
+
+    Args:
+        scenario: A validated :class:`~formation_mpc.scenarios.Scenario`.
+        controller: A controller object, or ``"mpc"`` / ``"fl"`` to build one from the
+            scenario (see :func:`formation_mpc.build.build_controller`).
+        progress: Called as ``progress(k, n_steps)`` after each step.
+    """
+    from formation_mpc.build import build_controller, build_model
+
+    model = build_model(scenario)
+    ctrl = build_controller(scenario, controller, model=model) if isinstance(controller, str) else controller
+    return closed_loop(
+        model=model,
+        robot=scenario.robot_spec(),
+        leader=scenario.build_leader(),
+        initial_poses=scenario.initial_poses,
+        duration=scenario.duration,
+        step=scenario.mpc.step,
+        controller=ctrl,
+        name=scenario.name,
+        follower_names=scenario.follower_names,
+        stage_weights=scenario.mpc.P,
+        progress=progress,
+    )
