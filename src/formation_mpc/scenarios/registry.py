@@ -1,0 +1,217 @@
+"""Named scenarios (the package's ``scenarios/data/*.yaml``) and loading from files or text.
+
+A registered scenario is a YAML file shipped in the package; its file name (without
+``.yaml``) is its name, as in ``load_scenario("paper-fig2")``. Anything else given to
+:func:`load_scenario` is taken as the path of a YAML file.
+"""
+
+from __future__ import annotations
+
+import difflib
+import os
+import re
+from collections.abc import Mapping
+from importlib import resources
+from importlib.resources.abc import Traversable
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from formation_mpc.errors import ScenarioError
+from formation_mpc.scenarios.schema import Scenario, validate_scenario
+
+__all__ = [
+    "list_scenarios",
+    "load_scenario",
+    "load_scenario_file",
+    "load_scenario_text",
+    "registered_names",
+    "scenario_from_dict",
+]
+
+_DATA_PACKAGE = "formation_mpc.scenarios"
+_DATA_FOLDER = "data"
+_SUFFIXES = (".yaml", ".yml")
+
+
+class _StrictLoader(yaml.SafeLoader):
+    """PyYAML's safe loader, refusing a key given twice in one mapping."""
+
+    def construct_mapping(self, node: yaml.MappingNode, deep: bool = False) -> dict[Any, Any]:
+        if not isinstance(node, yaml.MappingNode):
+            return super().construct_mapping(node, deep=deep)  # raises ConstructorError
+        seen: dict[Any, yaml.Mark] = {}
+        for key_node, _ in node.value:
+            if key_node.tag == "tag:yaml.org,2002:merge":
+                continue  # '<<' merge keys may be overridden by the mapping's own keys
+            key = self.construct_object(key_node, deep=deep)
+            try:
+                duplicate = key in seen
+            except TypeError:
+                continue  # unhashable key; the base class reports it
+            if duplicate:
+                first = seen[key]
+                raise yaml.constructor.ConstructorError(
+                    "while constructing a mapping",
+                    node.start_mark,
+                    f"found duplicate key {key!r} (first given on line {first.line + 1})",
+                    key_node.start_mark,
+                )
+            seen[key] = key_node.start_mark
+        return super().construct_mapping(node, deep=deep)
+
+
+def _yaml_problem(exc: yaml.YAMLError) -> str:
+    mark = getattr(exc, "problem_mark", None)
+    problem = getattr(exc, "problem", None) or str(exc)
+    context = getattr(exc, "context", None)
+    context_mark = getattr(exc, "context_mark", None)
+    where = f"line {mark.line + 1}, column {mark.column + 1}: " if mark is not None else ""
+    text = f"{where}{problem}"
+    if context:
+        started = ""
+        if context_mark is not None and (mark is None or context_mark.line != mark.line):
+            started = f" started on line {context_mark.line + 1}"
+        text += f" ({context}{started})"
+    return f"invalid YAML: {text}"
+
+
+def scenario_from_dict(
+    doc: Mapping[str, Any], source: str | None = None, *, base_dir: str | Path | None = None
+) -> Scenario:
+    """Validate a scenario given as a mapping (a parsed YAML document).
+
+    Args:
+        doc: The scenario document.
+        source: Where it came from, for messages.
+        base_dir: Folder that relative file names (``leader.file``) start from.
+
+    Returns:
+        The validated scenario.
+
+    Raises:
+        ScenarioError: Listing every problem found.
+    """
+    return validate_scenario(doc, source=source, base_dir=base_dir)
+
+
+def load_scenario_text(
+    text: str, source: str | None = None, *, base_dir: str | Path | None = None
+) -> Scenario:
+    """Parse and validate scenario YAML text.
+
+    Args:
+        text: The YAML text.
+        source: Where it came from, for messages.
+        base_dir: Folder that relative file names (``leader.file``) start from.
+
+    Returns:
+        The validated scenario.
+
+    Raises:
+        ScenarioError: On a YAML syntax error, a duplicate key, a top level that is not a
+            mapping, or any validation problem.
+    """
+    try:
+        doc = yaml.load(text, Loader=_StrictLoader)  # a SafeLoader subclass
+    except yaml.YAMLError as exc:
+        raise ScenarioError([("yaml", _yaml_problem(exc))], source) from None
+    except RecursionError:
+        raise ScenarioError([("yaml", "invalid YAML: nested too deeply")], source) from None
+    except Exception as exc:
+        # PyYAML lets some bad scalars through as plain Python errors: the timestamp
+        # 2024-13-01 raises ValueError, "!!timestamp 5" AttributeError.
+        raise ScenarioError([("yaml", f"invalid YAML value: {exc}")], source) from None
+    return validate_scenario(doc, source=source, base_dir=base_dir)
+
+
+def load_scenario_file(path: str | os.PathLike[str]) -> Scenario:
+    """Load and validate a scenario YAML file; relative ``leader.file`` starts at its folder.
+
+    Raises:
+        ScenarioError: If the file cannot be read or is not a valid scenario.
+    """
+    file = Path(path).expanduser()
+    try:
+        text = file.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise ScenarioError(
+            [("scenario", f"no such file: {file}; registered scenarios: {_listing()}")], str(file)
+        ) from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ScenarioError([("scenario", f"cannot read {file}: {exc}")], str(file)) from None
+    return load_scenario_text(text, source=str(file), base_dir=file.resolve().parent)
+
+
+def _data_folder() -> Traversable:
+    return resources.files(_DATA_PACKAGE).joinpath(_DATA_FOLDER)
+
+
+def _registered_files() -> dict[str, Traversable]:
+    files: dict[str, Traversable] = {}
+    for entry in _data_folder().iterdir():
+        if entry.is_file() and entry.name.endswith(".yaml"):
+            files[entry.name.removesuffix(".yaml")] = entry
+    return dict(sorted(files.items(), key=lambda item: _natural_key(item[0])))
+
+
+def _natural_key(name: str) -> list[int | str]:
+    return [int(part) if part.isdigit() else part for part in re.split(r"(\d+)", name)]
+
+
+def registered_names() -> list[str]:
+    """Names of the registered scenarios, in natural order (``paper-fig2`` ... ``paper-fig9``)."""
+    return list(_registered_files())
+
+
+def _listing() -> str:
+    return ", ".join(registered_names()) or "(none)"
+
+
+def _load_registered(name: str, entry: Traversable) -> Scenario:
+    source = f"{_DATA_PACKAGE.replace('.', '/')}/{_DATA_FOLDER}/{entry.name}"
+    return load_scenario_text(entry.read_text(encoding="utf-8"), source=source)
+
+
+def load_scenario(name_or_path: str | os.PathLike[str]) -> Scenario:
+    """A registered scenario by name (``"paper-fig2"``), or a scenario YAML file by path.
+
+    A string that is a registered name loads that scenario; any other string, or a path
+    object, is read as a file.
+
+    Raises:
+        ScenarioError: If the name is not registered and no such file exists (the message
+            lists the registered names), or the scenario is invalid.
+    """
+    if isinstance(name_or_path, str):
+        files = _registered_files()
+        if name_or_path in files:
+            return _load_registered(name_or_path, files[name_or_path])
+        looks_like_path = (
+            any(sep in name_or_path for sep in ("/", os.sep))
+            or name_or_path.endswith(_SUFFIXES)
+            or Path(name_or_path).exists()
+        )
+        if not looks_like_path:
+            close = difflib.get_close_matches(name_or_path, list(files), n=1, cutoff=0.6)
+            hint = f"; did you mean {close[0]!r}?" if close else ""
+            raise ScenarioError(
+                [
+                    (
+                        "scenario",
+                        f"unknown scenario {name_or_path!r}{hint} "
+                        f"(registered: {_listing()}; or give the path of a YAML file)",
+                    )
+                ],
+                name_or_path,
+            )
+    return load_scenario_file(name_or_path)
+
+
+def list_scenarios() -> list[tuple[str, str]]:
+    """``(name, description)`` of every registered scenario, in natural order."""
+    return [
+        (name, _load_registered(name, entry).description)
+        for name, entry in _registered_files().items()
+    ]

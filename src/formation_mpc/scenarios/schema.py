@@ -1,0 +1,979 @@
+"""The scenario file format: a typed, frozen :class:`Scenario` validated at the door.
+
+A scenario file is a YAML mapping::
+
+    name: paper-fig2
+    description: l-psi control, circle leader, follower starts at (1, -0.8, pi/2)
+    model: l-psi            # l-psi | l-l
+    duration: 40.0          # simulated seconds
+    robot: {d: 0.1, v_max: 0.8, w_max: pi/2}   # v_min is 0
+    leader: {path: circle, center: [0, 0], radius: 0.8, rate: 0.5, phase: 0}
+    followers:              # l-psi: one follower (j); l-l: two (j, then k)
+      - {name: j, pose: [1.0, -0.8, pi/2]}
+    formation: {l_ij: 0.5, psi_ij: pi}          # l-l adds l_ik and l_jk
+    mpc: {horizon: 2.0, step: 0.2, max_iterations: 5, P: [0.5, 0.5], S: [1, 1],
+          K: [0.8, 0.8], terminal_region: true}
+
+Every number may be written as an expression (``pi/2``, ``0.5*sqrt(2)``; see
+:func:`~formation_mpc.scenarios.expr.parse_number`). Validation collects every problem it
+finds and raises one :class:`~formation_mpc.errors.ScenarioError` whose ``problems`` name each
+field by its dotted path (``robot.v_max``, ``followers[1].pose``, ``mpc.P``); an unknown key
+is answered with the closest valid one.
+
+To add a section or key later (disturbances, say), add a field with a default to
+:class:`Scenario` or to its section model; old files keep loading, and the error messages,
+suggestions and :meth:`Scenario.to_dict` pick the new field up by themselves.
+"""
+
+from __future__ import annotations
+
+import difflib
+import math
+import re
+from collections.abc import Callable, Mapping
+from pathlib import Path
+from types import MappingProxyType
+from typing import TYPE_CHECKING, Annotated, Any, Literal, Union, get_args, get_origin
+
+import numpy as np
+import yaml
+from numpy.typing import NDArray
+from pydantic import (
+    AfterValidator,
+    BaseModel,
+    BeforeValidator,
+    ConfigDict,
+    Field,
+    StrictBool,
+    ValidationError,
+    ValidationInfo,
+    field_validator,
+    model_validator,
+)
+from pydantic_core import PydanticCustomError
+
+from formation_mpc.errors import ConfigurationError, ScenarioError
+from formation_mpc.formations import MODELS, check_stability_condition, make_model
+from formation_mpc.robot import RobotSpec
+from formation_mpc.scenarios.expr import parse_number
+
+if TYPE_CHECKING:
+    from formation_mpc.formations import FormationModel
+    from formation_mpc.leaders import Leader
+
+__all__ = [
+    "FOLLOWER_ROLES",
+    "LEADER_MODELS",
+    "LEADER_PATHS",
+    "MODEL_NAMES",
+    "N_FOLLOWERS",
+    "N_STATES",
+    "SOLVERS",
+    "STATE_NAMES",
+    "CircleLeader",
+    "CsvLeader",
+    "FollowerConfig",
+    "FormationConfig",
+    "LemniscateLeader",
+    "LineLeader",
+    "MpcConfig",
+    "RobotConfig",
+    "Scenario",
+    "SinusoidLeader",
+    "WaypointsLeader",
+    "problems_from_validation_error",
+    "validate_scenario",
+]
+
+#: Formation models a scenario may name.
+MODEL_NAMES: tuple[str, ...] = tuple(MODELS)
+#: Formation state names of each model, in the model's state order.
+STATE_NAMES: Mapping[str, tuple[str, ...]] = MappingProxyType(
+    {name: tuple(cls.state_names) for name, cls in MODELS.items()}
+)
+#: Number of formation error states of each model (``nz``).
+N_STATES: Mapping[str, int] = MappingProxyType({k: len(v) for k, v in STATE_NAMES.items()})
+#: Number of followers of each model.
+N_FOLLOWERS: Mapping[str, int] = MappingProxyType(
+    {name: int(cls.n_followers) for name, cls in MODELS.items()}
+)
+#: Roles of the followers, in the order the ``followers`` list gives them.
+FOLLOWER_ROLES: Mapping[str, tuple[str, ...]] = MappingProxyType(
+    {"l-psi": ("j",), "l-l": ("j", "k")}
+)
+#: Optimizers ``mpc.solver`` may name.
+SOLVERS: tuple[str, ...] = ("sqp", "ipopt")
+
+#: Tolerance (relative to the horizon) for ``step`` dividing ``horizon``.
+_DIVIDE_RTOL = 1e-9
+#: Most prediction intervals a horizon may hold; more is surely a typo.
+_MAX_INTERVALS = 10_000
+_NAME_PATTERN = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]{0,63}$")
+_FOLLOWER_NAME_PATTERN = re.compile(r"^[A-Za-z][A-Za-z0-9_]{0,31}$")
+_PROBLEMS = "scenario_problems"
+
+
+# --------------------------------------------------------------------------- helpers
+def _describe(value: object) -> str:
+    """A short, typed rendering of an input value for messages."""
+    if value is None:
+        return "null"
+    text = repr(value)
+    if len(text) > 60:
+        text = text[:57] + "..."
+    return f"{type(value).__name__} {text}"
+
+
+def _fmt(value: float) -> str:
+    return format(value, ".6g")
+
+
+def _problems(problems: list[tuple[str, str]]) -> PydanticCustomError:
+    """One pydantic error carrying several ``(sub-field, message)`` problems.
+
+    ``sub-field`` is relative to the location the validator runs at (``"P"``, ``"[1].name"``,
+    or ``""`` for the location itself); :func:`problems_from_validation_error` expands it.
+    """
+    summary = "; ".join(f"{sub}: {msg}" if sub else msg for sub, msg in problems)
+    return PydanticCustomError(
+        _PROBLEMS, "{summary}", {"summary": summary, "problems": tuple(problems)}
+    )
+
+
+def _suggest(word: str, choices: tuple[str, ...] | list[str]) -> str:
+    """``"; did you mean 'x'?"`` for the closest choice, else the list of valid choices."""
+    close = difflib.get_close_matches(word, list(choices), n=1, cutoff=0.6)
+    if close:
+        return f"; did you mean {close[0]!r}?"
+    return f"; valid keys: {', '.join(choices)}"
+
+
+def _number(value: object) -> float:
+    return parse_number(value)
+
+
+def _positive(value: float) -> float:
+    if not value > 0:
+        raise ValueError(f"must be > 0, got {_fmt(value)}")
+    return value
+
+
+def _non_negative(value: float) -> float:
+    if not value >= 0:
+        raise ValueError(f"must be >= 0, got {_fmt(value)}")
+    return value
+
+
+def _non_zero(value: float) -> float:
+    if value == 0:
+        raise ValueError("must not be 0 (its sign sets the direction of travel)")
+    return value
+
+
+def _count(value: object) -> int:
+    number = parse_number(value)
+    if number != math.floor(number):
+        raise ValueError(f"must be a whole number, got {_fmt(number)}")
+    return int(number)
+
+
+def _at_least_one(value: int) -> int:
+    if value < 1:
+        raise ValueError(f"must be an integer >= 1, got {value}")
+    return value
+
+
+def _sequence(value: object) -> object:
+    if not isinstance(value, list | tuple):
+        raise ValueError(f"expected a list, got {_describe(value)}")
+    return value
+
+
+def _length(n: int, what: str) -> Callable[[tuple[float, ...]], tuple[float, ...]]:
+    def check(value: tuple[float, ...]) -> tuple[float, ...]:
+        if len(value) != n:
+            raise ValueError(f"must be a list of {n} numbers {what}, got {len(value)}")
+        return value
+
+    return check
+
+
+def _name(pattern: re.Pattern[str], what: str) -> Callable[[str], str]:
+    def check(value: str) -> str:
+        if not pattern.match(value):
+            raise ValueError(f"{what}, got {value!r}")
+        return value
+
+    return check
+
+
+#: A finite number, or an expression string such as ``pi/2``.
+Number = Annotated[float, BeforeValidator(_number)]
+#: A finite number > 0.
+PositiveNumber = Annotated[float, BeforeValidator(_number), AfterValidator(_positive)]
+#: A finite number >= 0.
+NonNegativeNumber = Annotated[float, BeforeValidator(_number), AfterValidator(_non_negative)]
+#: A finite number other than 0.
+NonZeroNumber = Annotated[float, BeforeValidator(_number), AfterValidator(_non_zero)]
+#: A whole number >= 1.
+PositiveCount = Annotated[int, BeforeValidator(_count), AfterValidator(_at_least_one)]
+#: A point ``[x, y]``.
+Point = Annotated[
+    tuple[Number, ...], BeforeValidator(_sequence), AfterValidator(_length(2, "[x, y]"))
+]
+#: A pose ``[x, y, theta]``.
+Pose = Annotated[
+    tuple[Number, ...], BeforeValidator(_sequence), AfterValidator(_length(3, "[x, y, theta]"))
+]
+#: Diagonal weights, one positive number per formation state.
+Weights = Annotated[tuple[PositiveNumber, ...], BeforeValidator(_sequence)]
+ScenarioName = Annotated[
+    str,
+    AfterValidator(
+        _name(
+            _NAME_PATTERN,
+            "must be 1-64 letters, digits, '_', '.' or '-', starting with a letter or digit",
+        )
+    ),
+]
+FollowerName = Annotated[
+    str,
+    AfterValidator(
+        _name(
+            _FOLLOWER_NAME_PATTERN,
+            "must be 1-32 letters, digits or '_', starting with a letter (such as j or k)",
+        )
+    ),
+]
+
+
+class _Section(BaseModel):
+    """Base of every part of a scenario: frozen, unknown keys refused."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+# --------------------------------------------------------------------------- sections
+class RobotConfig(_Section):
+    """The followers' robot (``robot``).
+
+    Attributes:
+        d: Hand-point offset (m), > 0. The paper never states it; its scenarios use 0.1.
+        v_max: Largest forward speed (m/s), > 0.
+        w_max: Largest turn-rate magnitude (rad/s), > 0.
+        v_min: Smallest forward speed (m/s), ``0 <= v_min < v_max``; default 0.
+    """
+
+    d: PositiveNumber
+    v_max: PositiveNumber
+    w_max: PositiveNumber
+    v_min: NonNegativeNumber = 0.0
+
+    @model_validator(mode="after")
+    def _speed_range(self) -> RobotConfig:
+        if not self.v_min < self.v_max:
+            raise _problems(
+                [("v_min", f"must be below v_max = {_fmt(self.v_max)}, got {_fmt(self.v_min)}")]
+            )
+        return self
+
+
+class CircleLeader(_Section):
+    """A leader on a circle: ``center + radius (cos(rate t + phase), sin(rate t + phase))``.
+
+    Attributes:
+        path: ``"circle"``.
+        center: Centre ``[x, y]`` (m); default ``[0, 0]``.
+        radius: Radius (m), > 0.
+        rate: Angular rate (rad/s), not 0; positive runs counter-clockwise.
+        phase: Angle at ``t = 0`` (rad); default 0.
+    """
+
+    path: Literal["circle"]
+    center: Point = (0.0, 0.0)
+    radius: PositiveNumber
+    rate: NonZeroNumber
+    phase: Number = 0.0
+
+
+class SinusoidLeader(_Section):
+    """A leader on a sine wave: ``x = x0 + speed t``, ``y = y0 + amplitude sin(wavenumber x)``.
+
+    The paper's leader is ``x0 = pi/5, speed = 0.2, amplitude = 1, wavenumber = 1``.
+
+    Attributes:
+        path: ``"sinusoid"``.
+        x0: ``x`` at ``t = 0`` (m).
+        speed: Speed along ``x`` (m/s), > 0.
+        amplitude: Amplitude (m).
+        wavenumber: Wavenumber (rad/m).
+        y0: Offset of the wave's centre line (m); default 0.
+    """
+
+    path: Literal["sinusoid"]
+    x0: Number
+    speed: PositiveNumber
+    amplitude: Number
+    wavenumber: Number
+    y0: Number = 0.0
+
+
+class LineLeader(_Section):
+    """A leader on a straight line at constant speed.
+
+    Attributes:
+        path: ``"line"``.
+        start: Position at ``t = 0`` (m); default ``[0, 0]``.
+        heading: Direction of travel (rad).
+        speed: Speed (m/s), > 0.
+    """
+
+    path: Literal["line"]
+    start: Point = (0.0, 0.0)
+    heading: Number
+    speed: PositiveNumber
+
+
+class LemniscateLeader(_Section):
+    """A leader on a figure-eight (lemniscate of Gerono).
+
+    Attributes:
+        path: ``"lemniscate"``.
+        center: Centre ``[x, y]`` (m); default ``[0, 0]``.
+        size: Half-width (m), > 0.
+        rate: Angular rate of the parameter (rad/s), not 0.
+        phase: Parameter at ``t = 0`` (rad); default 0.
+    """
+
+    path: Literal["lemniscate"]
+    center: Point = (0.0, 0.0)
+    size: PositiveNumber
+    rate: NonZeroNumber
+    phase: Number = 0.0
+
+
+class WaypointsLeader(_Section):
+    """A leader through waypoints at constant speed (smoothed by the leader module).
+
+    Attributes:
+        path: ``"waypoints"``.
+        points: At least two points ``[x, y]``; neighbours must differ.
+        speed: Speed (m/s), > 0.
+        closed: Whether the path returns to the first point; default false.
+    """
+
+    path: Literal["waypoints"]
+    points: Annotated[tuple[Point, ...], BeforeValidator(_sequence)]
+    speed: PositiveNumber
+    closed: StrictBool = False
+
+    @model_validator(mode="after")
+    def _distinct_points(self) -> WaypointsLeader:
+        if len(self.points) < 2:
+            raise _problems([("points", f"needs at least 2 points, got {len(self.points)}")])
+        problems = [
+            (f"points[{i}]", f"repeats points[{i - 1}]; neighbouring points must differ")
+            for i in range(1, len(self.points))
+            if self.points[i] == self.points[i - 1]
+        ]
+        if problems:
+            raise _problems(problems)
+        return self
+
+
+class CsvLeader(_Section):
+    """A recorded leader path read from a CSV file.
+
+    Attributes:
+        path: ``"csv"``.
+        file: The CSV file; a relative path is taken from the scenario file's folder and
+            stored resolved (absolute) when the scenario is loaded from a file.
+    """
+
+    path: Literal["csv"]
+    file: str
+
+    @field_validator("file")
+    @classmethod
+    def _resolve(cls, value: str, info: ValidationInfo) -> str:
+        if not value.strip():
+            raise ValueError("expected a file name, got an empty string")
+        file = Path(value).expanduser()
+        base = (info.context or {}).get("base_dir")
+        if not file.is_absolute() and base is not None:
+            file = Path(base) / file
+        if not file.is_file():
+            where = "" if base is None else " (relative paths start at the scenario's folder)"
+            raise ValueError(f"no such file: {file}{where}")
+        return str(file.resolve()) if base is not None else str(file)
+
+
+LeaderConfig = Annotated[
+    Union[  # noqa: UP007 - a discriminated union needs the Union form here
+        CircleLeader, SinusoidLeader, LineLeader, LemniscateLeader, WaypointsLeader, CsvLeader
+    ],
+    Field(discriminator="path"),
+]
+#: The leader section's model for each ``leader.path``.
+LEADER_MODELS: Mapping[str, type[_Section]] = MappingProxyType(
+    {
+        "circle": CircleLeader,
+        "sinusoid": SinusoidLeader,
+        "line": LineLeader,
+        "lemniscate": LemniscateLeader,
+        "waypoints": WaypointsLeader,
+        "csv": CsvLeader,
+    }
+)
+#: Leader paths a scenario may name.
+LEADER_PATHS: tuple[str, ...] = tuple(LEADER_MODELS)
+
+
+class FollowerConfig(_Section):
+    """One follower (an item of ``followers``).
+
+    Attributes:
+        name: Short name (letters, digits, ``_``), unique among the followers.
+        pose: Initial pose ``[x, y, theta]`` (m, m, rad); followers start at rest.
+    """
+
+    name: FollowerName
+    pose: Pose
+
+
+class FormationConfig(_Section):
+    """The desired formation pattern (``formation``); its keys are the model's states.
+
+    Attributes:
+        l_ij: Leader centre to follower ``j``'s hand point (m), > 0.
+        psi_ij: Bearing of ``j``'s hand point in the leader's frame (rad); ``pi`` is behind.
+        l_ik: (l-l only) Leader centre to follower ``k``'s hand point (m), > 0.
+        l_jk: (l-l only) ``j``'s centre to ``k``'s hand point (m), > 0.
+    """
+
+    l_ij: PositiveNumber
+    psi_ij: Number
+    l_ik: PositiveNumber | None = None
+    l_jk: PositiveNumber | None = None
+
+    @field_validator("l_ik", "l_jk", mode="before")
+    @classmethod
+    def _no_null(cls, value: object) -> object:
+        if value is None:
+            raise ValueError("expected a number, got nothing (null); leave the key out instead")
+        return value
+
+
+class MpcConfig(_Section):
+    """The predictive controller (``mpc``).
+
+    Attributes:
+        horizon: Prediction horizon ``T`` (s), > 0.
+        step: Control interval ``delta`` (s), > 0, dividing ``horizon``.
+        max_iterations: Optimizer iterations per control step, >= 1; default 5.
+        P: Stage weights (diagonal of ``P``), one per formation state, > 0.
+        S: Terminal weights (diagonal of ``S``), > 0.
+        K: Terminal-controller gains (diagonal of ``K``), > 0; ``P - (SK+KS)/2 <= 0``.
+        terminal_region: Whether to impose the terminal region; default true.
+        max_solve_time: Wall-clock limit per solve (s), > 0; default none.
+        solver: ``"sqp"`` (default) or ``"ipopt"``.
+    """
+
+    horizon: PositiveNumber
+    step: PositiveNumber
+    max_iterations: PositiveCount = 5
+    P: Weights
+    S: Weights
+    K: Weights
+    terminal_region: StrictBool = True
+    max_solve_time: PositiveNumber | None = None
+    solver: Literal["sqp", "ipopt"] = "sqp"
+
+    @model_validator(mode="after")
+    def _step_divides_horizon(self) -> MpcConfig:
+        ratio = self.horizon / self.step
+        n = round(ratio) if math.isfinite(ratio) else 0
+        if not math.isfinite(ratio) or ratio > _MAX_INTERVALS:
+            raise _problems(
+                [("step", f"horizon/step = {_fmt(ratio)} intervals; at most {_MAX_INTERVALS}")]
+            )
+        if n < 1 or abs(n * self.step - self.horizon) > _DIVIDE_RTOL * self.horizon:
+            raise _problems(
+                [
+                    (
+                        "step",
+                        f"must divide the horizon {_fmt(self.horizon)} s into whole intervals, "
+                        f"got step {_fmt(self.step)} s (horizon/step = {_fmt(ratio)})",
+                    )
+                ]
+            )
+        return self
+
+    @property
+    def intervals(self) -> int:
+        """Number of control intervals in the horizon (``horizon / step``)."""
+        return round(self.horizon / self.step)
+
+
+# --------------------------------------------------------------------------- scenario
+def _leader_factory() -> Callable[[dict[str, Any]], Leader] | None:
+    """``leaders.paths.make_leader`` if that module exists, else ``None``."""
+    try:
+        from formation_mpc.leaders.paths import make_leader
+    except ModuleNotFoundError as exc:
+        if exc.name in ("formation_mpc.leaders.paths", "formation_mpc.leaders"):
+            return None
+        raise
+    return make_leader
+
+
+_LEADER_FIELD = re.compile(r"^leader\.([A-Za-z_]\w*(?:\[\d+\])*)\s*:\s*(.*)$", re.DOTALL)
+
+
+def _plain(value: Any) -> Any:
+    """Tuples to lists, recursively (for YAML and plain-dict consumers)."""
+    if isinstance(value, dict):
+        return {k: _plain(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [_plain(v) for v in value]
+    return value
+
+
+class Scenario(_Section):
+    """A validated scenario: the model, robot, leader, followers, pattern and controller.
+
+    Build one with :func:`~formation_mpc.scenarios.load_scenario`,
+    :func:`~formation_mpc.scenarios.scenario_from_dict` or :func:`validate_scenario`; it is
+    frozen, and :meth:`replace` gives a changed, re-validated copy.
+
+    Attributes:
+        name: Scenario name (letters, digits, ``_ . -``), used for result folders.
+        description: One line on what the scenario shows; default empty.
+        model: Formation model, ``"l-psi"`` or ``"l-l"``.
+        duration: Simulated time (s), > 0.
+        robot: The followers' robot.
+        leader: The virtual leader's path (one of the ``*Leader`` sections, by ``path``).
+        followers: The followers in model order (l-psi: ``j``; l-l: ``j`` then ``k``).
+        formation: The desired pattern.
+        mpc: The controller.
+    """
+
+    name: ScenarioName
+    description: str = ""
+    model: Literal["l-psi", "l-l"]
+    duration: PositiveNumber
+    robot: RobotConfig
+    leader: LeaderConfig
+    followers: Annotated[tuple[FollowerConfig, ...], BeforeValidator(_sequence)]
+    formation: FormationConfig
+    mpc: MpcConfig
+
+    # ------------------------------------------------------------ cross checks
+    @field_validator("leader")
+    @classmethod
+    def _leader_builds(cls, leader: _Section) -> _Section:
+        factory = _leader_factory()
+        if factory is None:
+            return leader
+        try:
+            factory(_plain(leader.model_dump()))
+        except ConfigurationError as exc:
+            sub = exc.field.removeprefix("leader").lstrip(".")
+            raise _problems([(sub, exc.problem)]) from None
+        except (ValueError, OSError) as exc:
+            message = str(exc)
+            match = _LEADER_FIELD.match(message)
+            if match:
+                raise _problems([(match.group(1), match.group(2))]) from None
+            raise _problems([("", message.removeprefix("leader: "))]) from None
+        return leader
+
+    @field_validator("followers")
+    @classmethod
+    def _followers_fit(
+        cls, followers: tuple[FollowerConfig, ...], info: ValidationInfo
+    ) -> tuple[FollowerConfig, ...]:
+        problems: list[tuple[str, str]] = []
+        model = info.data.get("model")
+        if model in N_FOLLOWERS:
+            n = N_FOLLOWERS[model]
+            if len(followers) != n:
+                roles = ", then ".join(FOLLOWER_ROLES[model])
+                problems.append(
+                    ("", f"model {model} needs {n} follower(s) ({roles}), got {len(followers)}")
+                )
+        elif not followers:
+            problems.append(("", "needs at least one follower"))
+        seen: dict[str, int] = {}
+        for i, follower in enumerate(followers):
+            if follower.name in seen:
+                first = seen[follower.name]
+                problems.append(
+                    (
+                        f"[{i}].name",
+                        f"duplicate follower name {follower.name!r} "
+                        f"(also followers[{first}].name); names must be unique",
+                    )
+                )
+            else:
+                seen[follower.name] = i
+        if problems:
+            raise _problems(problems)
+        return followers
+
+    @field_validator("formation")
+    @classmethod
+    def _formation_fits(cls, formation: FormationConfig, info: ValidationInfo) -> FormationConfig:
+        model = info.data.get("model")
+        if model not in STATE_NAMES:
+            return formation
+        wanted = STATE_NAMES[model]
+        problems: list[tuple[str, str]] = []
+        for key in FormationConfig.model_fields:
+            present = getattr(formation, key) is not None
+            if key in wanted and not present:
+                problems.append(
+                    (key, f"missing required key (model {model} needs {', '.join(wanted)})")
+                )
+            elif key not in wanted and present:
+                owners = [m for m, names in STATE_NAMES.items() if key in names]
+                problems.append(
+                    (
+                        key,
+                        f"not a formation key of model {model} (its keys: {', '.join(wanted)}); "
+                        f"{key} belongs to model {' / '.join(owners)}",
+                    )
+                )
+        if problems:
+            raise _problems(problems)
+        return formation
+
+    @field_validator("mpc")
+    @classmethod
+    def _weights_fit(cls, mpc: MpcConfig, info: ValidationInfo) -> MpcConfig:
+        model = info.data.get("model")
+        weights = {"P": mpc.P, "S": mpc.S, "K": mpc.K}
+        problems: list[tuple[str, str]] = []
+        if model in N_STATES:
+            nz = N_STATES[model]
+            names = ", ".join(STATE_NAMES[model])
+            for key, values in weights.items():
+                if len(values) != nz:
+                    problems.append(
+                        (
+                            key,
+                            f"model {model} has {nz} formation states ({names}); "
+                            f"give {nz} weights, got {len(values)}",
+                        )
+                    )
+        else:
+            lengths = {len(v) for v in weights.values()}
+            if len(lengths) != 1 or 0 in lengths:
+                shown = ", ".join(f"{k}: {len(v)}" for k, v in weights.items())
+                problems.append(("", f"P, S and K need one, non-zero length each, got {shown}"))
+        if problems:
+            raise _problems(problems)
+        try:
+            check_stability_condition(mpc.P, mpc.S, mpc.K)
+        except ConfigurationError as exc:
+            problems.append((exc.field.removeprefix("mpc").lstrip("."), exc.problem))
+        except (ValueError, ArithmeticError, np.linalg.LinAlgError) as exc:
+            problems.append(("P", f"cannot check the stability condition: {exc}"))
+        if model == "l-l" and not math.isclose(mpc.S[0], mpc.S[2], rel_tol=1e-12):
+            problems.append(
+                (
+                    "S",
+                    "the l-l terminal region (eq. 27) needs s1 = s3, i.e. S[0] == S[2]; "
+                    f"got S[0] = {_fmt(mpc.S[0])}, S[2] = {_fmt(mpc.S[2])}",
+                )
+            )
+        if problems:
+            raise _problems(problems)
+        return mpc
+
+    # ------------------------------------------------------------ derived views
+    @property
+    def n_followers(self) -> int:
+        """Number of followers."""
+        return len(self.followers)
+
+    @property
+    def state_names(self) -> tuple[str, ...]:
+        """The model's formation state names, in state order."""
+        return STATE_NAMES[self.model]
+
+    @property
+    def desired(self) -> NDArray[np.float64]:
+        """Desired formation states, in the model's state order (a fresh array)."""
+        return np.array([getattr(self.formation, key) for key in self.state_names], dtype=float)
+
+    @property
+    def initial_poses(self) -> NDArray[np.float64]:
+        """Initial follower poses, shape ``(n_followers, 3)`` (a fresh array)."""
+        return np.array([f.pose for f in self.followers], dtype=float).reshape(-1, 3)
+
+    @property
+    def follower_names(self) -> list[str]:
+        """Follower names in order."""
+        return [f.name for f in self.followers]
+
+    def robot_spec(self) -> RobotSpec:
+        """The followers' :class:`~formation_mpc.robot.RobotSpec`."""
+        r = self.robot
+        return RobotSpec(d=r.d, v_max=r.v_max, w_max=r.w_max, v_min=r.v_min)
+
+    def formation_model(self) -> FormationModel:
+        """The formation model (:func:`~formation_mpc.formations.make_model`) of this scenario."""
+        return make_model(self.model, self.robot.d, self.desired)
+
+    def leader_spec(self) -> dict[str, Any]:
+        """The leader as a plain dict: ``path`` and its parameters, defaults filled in."""
+        spec: dict[str, Any] = _plain(self.leader.model_dump())
+        return spec
+
+    def build_leader(self) -> Leader:
+        """The leader, built by :func:`formation_mpc.leaders.paths.make_leader`."""
+        from formation_mpc.leaders.paths import make_leader
+
+        return make_leader(self.leader_spec())
+
+    # ------------------------------------------------------------ serialisation
+    def to_dict(self) -> dict[str, Any]:
+        """The fully resolved scenario as plain data: numbers as floats, defaults filled.
+
+        Formation keys the model does not use are left out. The result validates back into
+        an equal scenario.
+        """
+        doc: dict[str, Any] = _plain(self.model_dump())
+        doc["formation"] = {k: v for k, v in doc["formation"].items() if v is not None}
+        return doc
+
+    def to_yaml(self) -> str:
+        """:meth:`to_dict` as YAML text; loading it gives an equal scenario."""
+        return yaml.safe_dump(
+            self.to_dict(), sort_keys=False, default_flow_style=None, allow_unicode=True, width=100
+        )
+
+    def replace(self, changes: Mapping[str, Any] | None = None, /, **kwargs: Any) -> Scenario:
+        """A copy with some values changed, validated again.
+
+        Keys are dotted paths into the document (``"mpc.solver"``, ``"followers[0].pose"``);
+        as keyword arguments write ``__`` for the dots (``mpc__solver="ipopt"``). A key naming
+        a whole section (``leader``) replaces the section.
+
+        Args:
+            changes: Changes by dotted path.
+            **kwargs: More changes, ``__`` standing for ``.``.
+
+        Returns:
+            The new scenario.
+
+        Raises:
+            ScenarioError: If a path cannot be set or the result is invalid.
+        """
+        doc = self.to_dict()
+        items = dict(changes or {})
+        items.update(kwargs)
+        for key, value in items.items():
+            _set_path(doc, key, _plain(value))
+        return validate_scenario(doc, source=f"{self.name} (replaced {', '.join(items)})")
+
+
+_TOKEN = re.compile(r"\[(\d+)\]|([^.\[\]]+)")
+
+
+def _set_path(doc: dict[str, Any], key: str, value: Any) -> None:
+    """Set ``value`` at the dotted path ``key`` of ``doc`` (``__`` also separates)."""
+    tokens: list[str | int] = []
+    for index, name in _TOKEN.findall(key.replace("__", ".")):
+        if index:
+            tokens.append(int(index))
+        elif name.isdigit():
+            tokens.append(int(name))
+        else:
+            tokens.append(name)
+    if not tokens:
+        raise ScenarioError([(key, "cannot set: empty path")])
+    node: Any = doc
+    for i, token in enumerate(tokens):
+        last = i == len(tokens) - 1
+        if isinstance(token, int):
+            if not isinstance(node, list) or not -len(node) <= token < len(node):
+                raise ScenarioError([(key, f"cannot set: no list item [{token}] there")])
+        elif not isinstance(node, dict):
+            raise ScenarioError([(key, f"cannot set: {token!r} is not inside a mapping")])
+        if last:
+            node[token] = value
+        elif isinstance(token, str) and token not in node:
+            node[token] = {}
+            node = node[token]
+        else:
+            node = node[token]
+
+
+# --------------------------------------------------------------------------- errors
+def _child(cls: Any, name: str) -> Any:
+    """The section model (or tuple of union members) a field of ``cls`` holds, else None."""
+    if not (isinstance(cls, type) and issubclass(cls, BaseModel)) or name not in cls.model_fields:
+        return None
+    found: list[type[BaseModel]] = []
+
+    def walk(tp: Any) -> None:
+        if isinstance(tp, type) and issubclass(tp, BaseModel):
+            found.append(tp)
+        for arg in get_args(tp):
+            walk(arg)
+
+    walk(cls.model_fields[name].annotation)
+    if not found:
+        return None
+    return found[0] if len(found) == 1 else tuple(found)
+
+
+def _union_member(members: tuple[type[BaseModel], ...], tag: object) -> type[BaseModel] | None:
+    for member in members:
+        for field in member.model_fields.values():
+            if get_origin(field.annotation) is Literal and tag in get_args(field.annotation):
+                return member
+    return None
+
+
+def _join(base: str, sub: str) -> str:
+    if not sub:
+        return base or "scenario"
+    if not base:
+        return sub
+    return f"{base}{sub}" if sub.startswith("[") else f"{base}.{sub}"
+
+
+_PLAIN_KEY = re.compile(r"^[\w-]+$")
+
+
+def _locate(loc: tuple[str | int, ...]) -> tuple[str, Any]:
+    """Dotted path of a pydantic location, and the model class holding its last key."""
+    cls: Any = Scenario
+    parent: Any = None
+    text = ""
+    for elem in loc:
+        if isinstance(elem, int):
+            text += f"[{elem}]"
+            parent = None
+            continue
+        if isinstance(cls, tuple):
+            member = _union_member(cls, elem)
+            if member is not None:
+                cls = member
+                continue
+            cls = None
+        key = elem if _PLAIN_KEY.match(elem) else repr(elem)
+        text = f"{text}.{key}" if text else key
+        parent = cls
+        cls = _child(cls, elem)
+    return text, parent
+
+
+def _field_choices(parent: Any, name: str) -> tuple[str, ...]:
+    if not (isinstance(parent, type) and issubclass(parent, BaseModel)):
+        return ()
+    field = parent.model_fields.get(name)
+    if field is None:
+        return ()
+    return tuple(str(a) for a in get_args(field.annotation) if isinstance(a, str))
+
+
+def _convert(err: Mapping[str, Any]) -> list[tuple[str, str]]:
+    """``(dotted field, message)`` problems of one pydantic error."""
+    kind = err["type"]
+    loc = tuple(err.get("loc", ()))
+    ctx = err.get("ctx") or {}
+    value = err.get("input")
+    if kind == "invalid_key":
+        base, _ = _locate(loc[:-1])
+        return [
+            (
+                _join(base, repr(loc[-1]) if loc else ""),
+                f"keys must be text, got {_describe(value)}",
+            )
+        ]
+    field, parent = _locate(loc)
+    if kind == _PROBLEMS:
+        return [(_join(field, sub), msg) for sub, msg in ctx.get("problems", ())]
+    if kind == "extra_forbidden":
+        key = str(loc[-1]) if loc else "?"
+        valid = tuple(parent.model_fields) if isinstance(parent, type) else ()
+        hint = _suggest(key, valid) if valid else ""
+        return [(field, f"unknown key {key!r}{hint}")]
+    if kind in ("union_tag_not_found", "union_tag_invalid"):
+        tag = value.get("path") if isinstance(value, Mapping) else None
+        choices = ", ".join(LEADER_PATHS)
+        path_field = _join(field, "path")
+        if kind == "union_tag_not_found":
+            return [(path_field, f"missing required key; choose one of {choices}")]
+        if isinstance(tag, str):
+            close = difflib.get_close_matches(tag, LEADER_PATHS, n=1, cutoff=0.6)
+            hint = f"; did you mean {close[0]!r}?" if close else ""
+            return [(path_field, f"unknown path {tag!r}{hint} (choose one of {choices})")]
+        return [(path_field, f"expected one of {choices}, got {_describe(tag)}")]
+    if kind == "literal_error":
+        name = str(loc[-1]) if loc else ""
+        choices_t = _field_choices(parent, name)
+        listed = ", ".join(choices_t) or str(ctx.get("expected", ""))
+        hint = ""
+        if isinstance(value, str) and choices_t:
+            close = difflib.get_close_matches(value, list(choices_t), n=1, cutoff=0.6)
+            hint = f"; did you mean {close[0]!r}?" if close else ""
+        return [(field, f"unknown value {_describe(value)}{hint} (choose one of {listed})")]
+    messages = {
+        "missing": "missing required key",
+        "model_type": f"expected a mapping of keys to values, got {_describe(value)}",
+        "model_attributes_type": f"expected a mapping of keys to values, got {_describe(value)}",
+        "dict_type": f"expected a mapping of keys to values, got {_describe(value)}",
+        "tuple_type": f"expected a list, got {_describe(value)}",
+        "list_type": f"expected a list, got {_describe(value)}",
+        "string_type": f"expected text, got {_describe(value)}",
+        "bool_type": f"expected true or false, got {_describe(value)}",
+    }
+    if kind in messages:
+        return [(field or "scenario", messages[kind])]
+    if kind in ("value_error", "assertion_error") and "error" in ctx:
+        return [(field or "scenario", str(ctx["error"]))]
+    return [(field or "scenario", str(err.get("msg", kind)))]
+
+
+def problems_from_validation_error(exc: ValidationError) -> list[tuple[str, str]]:
+    """Turn pydantic's error into ``(dotted field, message)`` pairs, in document order."""
+    problems: list[tuple[str, str]] = []
+    for err in exc.errors(include_url=False):
+        for problem in _convert(err):
+            if problem not in problems:
+                problems.append(problem)
+    return problems
+
+
+def validate_scenario(
+    doc: object, source: str | None = None, base_dir: str | Path | None = None
+) -> Scenario:
+    """Validate a scenario document (the parsed YAML mapping).
+
+    Args:
+        doc: The document.
+        source: Where it came from (a file name), for messages.
+        base_dir: Folder that relative file names (``leader.file``) start from.
+
+    Returns:
+        The validated scenario.
+
+    Raises:
+        ScenarioError: Listing every problem found.
+    """
+    if not isinstance(doc, Mapping):
+        if doc is None:
+            raise ScenarioError([("scenario", "the document is empty; expected a mapping")], source)
+        raise ScenarioError(
+            [("scenario", f"expected a mapping of keys to values, got {_describe(doc)}")], source
+        )
+    context = {"base_dir": None if base_dir is None else Path(base_dir)}
+    try:
+        return Scenario.model_validate(dict(doc), context=context)
+    except ValidationError as exc:
+        raise ScenarioError(problems_from_validation_error(exc), source) from None

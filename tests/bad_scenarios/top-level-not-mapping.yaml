@@ -1,0 +1,4 @@
+# expect: scenario
+# a list at the top level
+- name: bad
+- model: l-psi
