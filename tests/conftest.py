@@ -10,7 +10,6 @@ import pytest
 os.environ.setdefault("MPLBACKEND", "Agg")
 
 
-
 @pytest.fixture
 def rng() -> np.random.Generator:
     return np.random.default_rng(12345)

@@ -82,8 +82,12 @@ def test_det_G(model, rng):
         if model.nz == 2:
             assert np.isclose(det, D / s[0], rtol=1e-9)
         else:
-            assert np.isclose(det, D * D * float(model.singularity_fn(leader, poses.ravel(), model.desired)),
-                              rtol=1e-9, atol=1e-14)
+            assert np.isclose(
+                det,
+                D * D * float(model.singularity_fn(leader, poses.ravel(), model.desired)),
+                rtol=1e-9,
+                atol=1e-14,
+            )
 
 
 def sample_in_region(model, rng, n):
@@ -97,7 +101,11 @@ def sample_in_region(model, rng, n):
         des = model.desired
         th = rng.uniform(-np.pi, np.pi, model.n_followers)
         slot_j = leader[:2] + (des[0] + rng.normal(0, 0.2)) * np.array(
-            [np.cos(leader[2] + des[1] + rng.normal(0, 0.3)), np.sin(leader[2] + des[1] + rng.normal(0, 0.3))])
+            [
+                np.cos(leader[2] + des[1] + rng.normal(0, 0.3)),
+                np.sin(leader[2] + des[1] + rng.normal(0, 0.3)),
+            ]
+        )
         poses.append([*(slot_j - D * np.array([np.cos(th[0]), np.sin(th[0])])), th[0]])
         if model.n_followers == 2:
             ang = rng.uniform(-np.pi, np.pi)

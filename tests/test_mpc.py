@@ -131,13 +131,19 @@ def test_first_guess_is_zero_and_warm_start_is_eq13():
     ctrl.solver = Spy()
     _, info = ctrl.step(0.0, sc.initial_poses, leader)
     assert np.all(received[0] == 0.0)
+    assert info.iterations >= 1
     plan = info.plan
     # Eq. 13: shift by one interval, fill the last with the saturated terminal law at the
     # predicted terminal state (leader at t + T).
-    tail = ctrl.model.terminal_control(leader.state(ctrl.settings.horizon).pose,
-                                       info.predicted_poses[-1], ctrl.settings.K)
+    tail = ctrl.model.terminal_control(
+        leader.state(ctrl.settings.horizon).pose, info.predicted_poses[-1], ctrl.settings.K
+    )
     expected = np.concatenate([plan[1:], ctrl.robot.saturate(tail)[None]], axis=0)
-    assert np.array_equal(ctrl.guess, expected)
+    # The shifted part is copied exactly; the tail is the same formula evaluated by compiled
+    # code (LU of G) and by numpy here, equal to rounding (inputs are O(1)).
+    assert np.array_equal(ctrl.guess[:-1], expected[:-1])
+    assert np.allclose(ctrl.guess[-1], expected[-1], rtol=0, atol=1e-12)
+    expected = ctrl.guess
     ctrl.step(0.2, sc.initial_poses, leader)
     assert np.array_equal(received[1], expected.ravel())
 
@@ -157,7 +163,9 @@ def test_terminal_region_constraint_is_active_exactly_when_enabled():
         tr = leader.sample(ctrl.preview_times(0.0))
         p = ctrl.problem.pack(poses, tr.poses, tr.inputs[-1])
         res = GaussNewtonSQP(ctrl.problem, tol=1e-12).solve(np.zeros(ctrl.problem.n_u), p, 300)
-        h = FormationMPC(model, robot, MPCSettings(terminal_region=True)).problem.region_values(res.u, p)
+        h = FormationMPC(model, robot, MPCSettings(terminal_region=True)).problem.region_values(
+            res.u, p
+        )
         results[enabled] = (res, h)
     res_on, h_on = results[True]
     res_off, h_off = results[False]
@@ -172,15 +180,21 @@ def test_step_must_divide_horizon():
 
 
 @given(
-    x=st.floats(-2, 2), y=st.floats(-2, 2), th=st.floats(-np.pi, np.pi), t=st.floats(0, 20),
-    it=st.integers(1, 5), region=st.booleans(),
+    x=st.floats(-2, 2),
+    y=st.floats(-2, 2),
+    th=st.floats(-np.pi, np.pi),
+    t=st.floats(0, 20),
+    it=st.integers(1, 5),
+    region=st.booleans(),
 )
 @settings(max_examples=25, deadline=None)
 def test_commands_stay_in_U_for_random_states(x, y, th, t, it, region):
     sc = load_scenario("paper-fig2")
     model = build_model(sc)
-    ctrl = FormationMPC(model, sc.robot_spec(), MPCSettings(max_iterations=it, terminal_region=region))
-    u, info = ctrl.step(t, np.array([[x, y, th]]), sc.build_leader())
+    ctrl = FormationMPC(
+        model, sc.robot_spec(), MPCSettings(max_iterations=it, terminal_region=region)
+    )
+    u, _ = ctrl.step(t, np.array([[x, y, th]]), sc.build_leader())
     assert sc.robot_spec().contains(u)
     assert np.all(np.isfinite(ctrl.guess))
     assert sc.robot_spec().contains(ctrl.guess)

@@ -3,7 +3,14 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from formation_mpc.robot import RobotSpec, arc_step, arc_step_sym, hand_point, unicycle_rhs, wrap_to_pi
+from formation_mpc.robot import (
+    RobotSpec,
+    arc_step,
+    arc_step_sym,
+    hand_point,
+    unicycle_rhs,
+    wrap_to_pi,
+)
 
 
 def rk4(pose, u, dt, n):
@@ -19,8 +26,12 @@ def rk4(pose, u, dt, n):
 
 
 @given(
-    x=st.floats(-5, 5), y=st.floats(-5, 5), th=st.floats(-4, 4),
-    v=st.floats(0, 1), w=st.floats(-2, 2), dt=st.floats(0.01, 1.0),
+    x=st.floats(-5, 5),
+    y=st.floats(-5, 5),
+    th=st.floats(-4, 4),
+    v=st.floats(0, 1),
+    w=st.floats(-2, 2),
+    dt=st.floats(0.01, 1.0),
 )
 @settings(max_examples=200, deadline=None)
 def test_exact_step_matches_fine_rk4(x, y, th, v, w, dt):
@@ -82,8 +93,13 @@ def test_saturate_always_inside(u):
 
 @pytest.mark.parametrize(
     ("kwargs", "field"),
-    [({"d": 0.0}, "robot.d"), ({"v_max": -1.0}, "robot.v_max"), ({"w_max": 0.0}, "robot.w_max"),
-     ({"v_min": 1.0}, "robot.v_min"), ({"d": float("nan")}, "robot.d")],
+    [
+        ({"d": 0.0}, "robot.d"),
+        ({"v_max": -1.0}, "robot.v_max"),
+        ({"w_max": 0.0}, "robot.w_max"),
+        ({"v_min": 1.0}, "robot.v_min"),
+        ({"d": float("nan")}, "robot.d"),
+    ],
 )
 def test_robot_spec_refuses_bad_values(kwargs, field):
     with pytest.raises(ValueError, match=field):

@@ -39,7 +39,9 @@ class FeedbackLinearization:
     def reset(self) -> None:
         """Nothing to forget: the law is static."""
 
-    def step(self, t: float, poses: ArrayLike, leader: LeaderPreview) -> tuple[NDArray[np.float64], dict[str, Any]]:
+    def step(
+        self, t: float, poses: ArrayLike, leader: LeaderPreview
+    ) -> tuple[NDArray[np.float64], dict[str, Any]]:
         """Commands ``(n_followers, 2)`` within the limits, and diagnostics."""
         t0 = time.perf_counter()
         track = leader.sample([t])

@@ -12,10 +12,12 @@ from formation_mpc.mpc import FormationMPC, MPCSettings
 __all__ = ["CONTROLLERS", "build_controller", "build_model", "build_settings"]
 
 #: Controllers selectable by name (``--controller``).
-CONTROLLERS = MappingProxyType({
-    "mpc": "the paper's stabilising MPC (eq. 9-13)",
-    "fl": "saturated feedback linearisation u = sat(G^-1 (F u_i + K z))",
-})
+CONTROLLERS = MappingProxyType(
+    {
+        "mpc": "the paper's stabilising MPC (eq. 9-13)",
+        "fl": "saturated feedback linearisation u = sat(G^-1 (F u_i + K z))",
+    }
+)
 
 
 def build_model(scenario: Any) -> FormationModel:
@@ -51,4 +53,6 @@ def build_controller(
         return FormationMPC(model, robot, build_settings(scenario, **overrides))
     if kind == "fl":
         return FeedbackLinearization(model, robot, scenario.mpc.K)
-    raise ValueError(f"controller: unknown controller {kind!r}; choose one of {sorted(CONTROLLERS)}")
+    raise ValueError(
+        f"controller: unknown controller {kind!r}; choose one of {sorted(CONTROLLERS)}"
+    )

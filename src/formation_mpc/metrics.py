@@ -22,7 +22,9 @@ def _thresholds(angle_states: list[bool], idx: tuple[int, ...]) -> NDArray[np.fl
     return np.array([THRESHOLDS[1] if angle_states[i] else THRESHOLDS[0] for i in idx])
 
 
-def settling_time(times: NDArray[np.float64], errors: NDArray[np.float64], thresholds: NDArray[np.float64]) -> float | None:
+def settling_time(
+    times: NDArray[np.float64], errors: NDArray[np.float64], thresholds: NDArray[np.float64]
+) -> float | None:
     """First time after which every ``|error| < threshold`` up to the end (``None`` if never)."""
     inside = np.all(np.abs(errors) < thresholds[None, :], axis=1)
     if not inside[-1]:
@@ -60,16 +62,21 @@ def compute_metrics(result: SimResult) -> dict[str, Any]:
             "final_error": dict(zip(names, np.abs(e[-1]).tolist(), strict=True)),
             "rms_error": dict(zip(names, np.sqrt(np.mean(e**2, axis=0)).tolist(), strict=True)),
             "max_error": dict(zip(names, np.max(np.abs(e), axis=0).tolist(), strict=True)),
-            "max_error_last_10s": dict(zip(names, np.max(np.abs(e[tail]), axis=0).tolist(), strict=True)),
+            "max_error_last_10s": dict(
+                zip(names, np.max(np.abs(e[tail]), axis=0).tolist(), strict=True)
+            ),
             "settling_time": settling_time(times, e, thr),
         }
         if len(cmds):
             entry["commands"] = {
-                "v_min": float(cmds[:, 0].min()), "v_max": float(cmds[:, 0].max()),
-                "w_min": float(cmds[:, 1].min()), "w_max": float(cmds[:, 1].max()),
+                "v_min": float(cmds[:, 0].min()),
+                "v_max": float(cmds[:, 0].max()),
+                "w_min": float(cmds[:, 1].min()),
+                "w_max": float(cmds[:, 1].max()),
                 "limits": {"v_min": lim["v_min"], "v_max": lim["v_max"], "w_max": lim["w_max"]},
                 "within_limits": bool(
-                    cmds[:, 0].min() >= lim["v_min"] - 1e-12 and cmds[:, 0].max() <= lim["v_max"] + 1e-12
+                    cmds[:, 0].min() >= lim["v_min"] - 1e-12
+                    and cmds[:, 0].max() <= lim["v_max"] + 1e-12
                     and np.abs(cmds[:, 1]).max() <= lim["w_max"] + 1e-12
                 ),
             }
@@ -77,8 +84,12 @@ def compute_metrics(result: SimResult) -> dict[str, Any]:
     diag = result.diagnostics
     if "solve_ms" in diag and len(diag["solve_ms"]):
         ms = np.asarray(diag["solve_ms"], dtype=float)
-        out["solve_ms"] = {"median": float(np.median(ms)), "p95": float(np.percentile(ms, 95)),
-                           "max": float(ms.max()), "total": float(ms.sum())}
+        out["solve_ms"] = {
+            "median": float(np.median(ms)),
+            "p95": float(np.percentile(ms, 95)),
+            "max": float(ms.max()),
+            "total": float(ms.sum()),
+        }
     if "iterations" in diag and len(diag["iterations"]):
         its = np.asarray(diag["iterations"], dtype=float)
         out["iterations"] = {"mean": float(its.mean()), "max": int(its.max())}

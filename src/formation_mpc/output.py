@@ -65,7 +65,9 @@ def run_metadata(result: SimResult) -> dict[str, Any]:
     }
 
 
-def write_run(result: SimResult, out_dir: str | Path, scenario_yaml: str | None = None) -> dict[str, Any]:
+def write_run(
+    result: SimResult, out_dir: str | Path, scenario_yaml: str | None = None
+) -> dict[str, Any]:
     """Write a run's files into ``out_dir`` and return its metrics."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -91,7 +93,9 @@ def load_result(results_dir: str | Path) -> SimResult:
     d = Path(results_dir)
     for f in ("trajectory.csv", "metrics.json"):
         if not (d / f).is_file():
-            raise FileNotFoundError(f"{d}: no {f} (is this a results folder written by 'formation-mpc run'?)")
+            raise FileNotFoundError(
+                f"{d}: no {f} (is this a results folder written by 'formation-mpc run'?)"
+            )
     meta_all = json.loads((d / "metrics.json").read_text())
     meta = meta_all["run"]
     cols = read_trajectory(d / "trajectory.csv")
@@ -99,10 +103,20 @@ def load_result(results_dir: str | Path) -> SimResult:
     n_cmd = int(np.sum([v != "" for v in cols[f"{meta['follower_names'][0]}_v"]]))
     leader = np.column_stack([_floats(cols[f"leader_{c}"]) for c in ("x", "y", "theta")])
     leader_u = np.column_stack([_floats(cols[f"leader_{c}"]) for c in ("v", "w")])
-    fp = np.stack([np.column_stack([_floats(cols[f"{n}_{c}"]) for c in ("x", "y", "theta")])
-                   for n in meta["follower_names"]], axis=1)
-    cmd = np.stack([np.column_stack([_floats(cols[f"{n}_{c}"])[:n_cmd] for c in ("v", "w")])
-                    for n in meta["follower_names"]], axis=1)
+    fp = np.stack(
+        [
+            np.column_stack([_floats(cols[f"{n}_{c}"]) for c in ("x", "y", "theta")])
+            for n in meta["follower_names"]
+        ],
+        axis=1,
+    )
+    cmd = np.stack(
+        [
+            np.column_stack([_floats(cols[f"{n}_{c}"])[:n_cmd] for c in ("v", "w")])
+            for n in meta["follower_names"]
+        ],
+        axis=1,
+    )
     states = np.column_stack([_floats(cols[s]) for s in meta["state_names"]])
     known = {"t", *(f"leader_{c}" for c in ("x", "y", "theta", "v", "w")), *meta["state_names"]}
     known |= {f"{n}_{c}" for n in meta["follower_names"] for c in ("x", "y", "theta", "v", "w")}
@@ -116,11 +130,23 @@ def load_result(results_dir: str | Path) -> SimResult:
         except ValueError:
             diags[c] = list(raw)
     return SimResult(
-        name=meta["name"], model=meta["model"], step=float(meta["step"]), times=t,
-        leader_poses=leader, leader_inputs=leader_u, follower_names=list(meta["follower_names"]),
-        follower_poses=fp, commands=cmd, state_names=list(meta["state_names"]),
-        angle_states=list(meta["angle_states"]), states=states, desired=np.asarray(meta["desired"]),
-        limits=dict(meta["limits"]), diagnostics=diags, status=meta_all.get("status", "completed"),
-        reason=meta_all.get("reason", ""), controller=meta.get("controller", ""),
+        name=meta["name"],
+        model=meta["model"],
+        step=float(meta["step"]),
+        times=t,
+        leader_poses=leader,
+        leader_inputs=leader_u,
+        follower_names=list(meta["follower_names"]),
+        follower_poses=fp,
+        commands=cmd,
+        state_names=list(meta["state_names"]),
+        angle_states=list(meta["angle_states"]),
+        states=states,
+        desired=np.asarray(meta["desired"]),
+        limits=dict(meta["limits"]),
+        diagnostics=diags,
+        status=meta_all.get("status", "completed"),
+        reason=meta_all.get("reason", ""),
+        controller=meta.get("controller", ""),
         stage_weights=list(meta.get("stage_weights", [])),
     )

@@ -101,8 +101,11 @@ class SimResult:
         diag_cols = [c for c in self.columns() if c in self.diagnostics]
         n_cmd = len(self.commands)
         for k, t in enumerate(self.times):
-            row: list[Any] = [_num(t), *(_num(v) for v in self.leader_poses[k]),
-                              *(_num(v) for v in self.leader_inputs[k])]
+            row: list[Any] = [
+                _num(t),
+                *(_num(v) for v in self.leader_poses[k]),
+                *(_num(v) for v in self.leader_inputs[k]),
+            ]
             for f in range(len(self.follower_names)):
                 row += [_num(v) for v in self.follower_poses[k, f]]
                 row += [_num(v) for v in self.commands[k, f]] if k < n_cmd else ["", ""]

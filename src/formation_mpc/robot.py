@@ -58,9 +58,7 @@ class RobotSpec:
         if self.w_max <= 0:
             raise ValueError(f"robot.w_max: must be > 0 rad/s, got {self.w_max}")
         if not self.v_min < self.v_max:
-            raise ValueError(
-                f"robot.v_min: must be below v_max={self.v_max}, got {self.v_min}"
-            )
+            raise ValueError(f"robot.v_min: must be below v_max={self.v_max}, got {self.v_min}")
 
     @property
     def lower(self) -> NDArray[np.float64]:
@@ -164,6 +162,4 @@ def arc_step_sym(pose: ca.SX | ca.MX, u: ca.SX | ca.MX, dt: float | ca.SX) -> ca
     sinc = ca.if_else(small, 1.0 - half * half / 6.0, ca.sin(safe) / safe)
     chord = v * dt * sinc
     mid = th + half
-    return ca.vertcat(
-        pose[0] + chord * ca.cos(mid), pose[1] + chord * ca.sin(mid), th + w * dt
-    )
+    return ca.vertcat(pose[0] + chord * ca.cos(mid), pose[1] + chord * ca.sin(mid), th + w * dt)

@@ -34,8 +34,10 @@ class Controller(Protocol):
         """Forget internal state before a run."""
         ...
 
-    def step(self, t: float, poses: NDArray[np.float64], leader: Leader) -> tuple[NDArray[np.float64], Any]:
-        """Commands ``(n_followers, 2)`` and diagnostics (a mapping or an object with ``as_row``)."""
+    def step(
+        self, t: float, poses: NDArray[np.float64], leader: Leader
+    ) -> tuple[NDArray[np.float64], Any]:
+        """Commands ``(n_followers, 2)`` and diagnostics (a mapping, or has ``as_row``)."""
         ...
 
 
@@ -82,7 +84,7 @@ def closed_loop(
     nf = model.n_followers
     poses = np.asarray(initial_poses, dtype=float).reshape(nf, 3).copy()
     names = follower_names or ["j", "k", "l", "m"][:nf]
-    n_steps = int(round(duration / step))
+    n_steps = round(duration / step)
     times: list[float] = []
     f_poses: list[NDArray[np.float64]] = []
     commands: list[NDArray[np.float64]] = []
@@ -110,8 +112,8 @@ def closed_loop(
     except Exception as exc:  # a failed run still returns what it computed
         status, reason = "failed", f"{type(exc).__name__} at t = {k * step:.3f} s: {exc}"
     # Drop a sample whose command was never computed; then add the final poses.
-    del times[len(commands):]
-    del f_poses[len(commands):]
+    del times[len(commands) :]
+    del f_poses[len(commands) :]
     times.append(len(commands) * step)
     f_poses.append(poses.copy())
     t_arr = np.asarray(times)
@@ -159,7 +161,11 @@ def simulate(
     from formation_mpc.build import build_controller, build_model
 
     model = build_model(scenario)
-    ctrl = build_controller(scenario, controller, model=model) if isinstance(controller, str) else controller
+    ctrl = (
+        build_controller(scenario, controller, model=model)
+        if isinstance(controller, str)
+        else controller
+    )
     return closed_loop(
         model=model,
         robot=scenario.robot_spec(),

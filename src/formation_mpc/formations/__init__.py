@@ -8,7 +8,7 @@ from formation_mpc.formations.base import FormationModel, check_stability_condit
 from formation_mpc.formations.ll import LLModel
 from formation_mpc.formations.lpsi import LPsiModel
 
-__all__ = ["LLModel", "LPsiModel", "FormationModel", "check_stability_condition", "make_model"]
+__all__ = ["FormationModel", "LLModel", "LPsiModel", "check_stability_condition", "make_model"]
 
 MODELS = MappingProxyType({"l-psi": LPsiModel, "l-l": LLModel})
 
@@ -18,5 +18,7 @@ def make_model(name: str, d: float, desired: object) -> FormationModel:
     try:
         cls = MODELS[name]
     except KeyError:
-        raise ValueError(f"model: unknown formation model {name!r}; choose one of {sorted(MODELS)}") from None
+        raise ValueError(
+            f"model: unknown formation model {name!r}; choose one of {sorted(MODELS)}"
+        ) from None
     return cls(d, desired)  # type: ignore[arg-type]

@@ -42,8 +42,10 @@ class SymbolicParts:
 
 
 def bearing_error(dx: ca.SX, dy: ca.SX, theta: ca.SX, desired: ca.SX) -> ca.SX:
-    """``psi - psi_d`` wrapped into ``(-pi, pi]``, for the vector ``(dx, dy)`` seen from a
-    robot of heading ``theta``; one smooth ``atan2`` with no branch near the desired value.
+    """``psi - psi_d`` wrapped into ``(-pi, pi]`` for the vector ``(dx, dy)``.
+
+    The bearing is seen from a robot of heading ``theta``; one smooth ``atan2`` with no
+    branch near the desired value.
     """
     rot = theta + desired
     c = ca.cos(rot)
@@ -74,12 +76,16 @@ def check_stability_condition(
         arr = np.asarray(value, dtype=float)
         mat = np.diag(arr) if arr.ndim == 1 else arr
         if mat.ndim != 2 or mat.shape[0] != mat.shape[1]:
-            raise ConfigurationError(f"mpc.{name}", f"must be a vector or square matrix, got shape {arr.shape}")
+            raise ConfigurationError(
+                f"mpc.{name}", f"must be a vector or square matrix, got shape {arr.shape}"
+            )
         if not np.all(np.isfinite(mat)):
             raise ConfigurationError(f"mpc.{name}", "must contain finite numbers only")
         sym = 0.5 * (mat + mat.T)
         if np.min(np.linalg.eigvalsh(sym)) <= 0:
-            raise ConfigurationError(f"mpc.{name}", f"must be positive definite, got {arr.tolist()}")
+            raise ConfigurationError(
+                f"mpc.{name}", f"must be positive definite, got {arr.tolist()}"
+            )
         mats[name] = mat
     shapes = {m.shape for m in mats.values()}
     if len(shapes) != 1:
@@ -142,7 +148,9 @@ class FormationModel(ABC):
 
     # ---------------------------------------------------------- definitions
     @abstractmethod
-    def symbolic(self, leader: ca.SX, poses: ca.SX, leader_u: ca.SX, desired: ca.SX) -> SymbolicParts:
+    def symbolic(
+        self, leader: ca.SX, poses: ca.SX, leader_u: ca.SX, desired: ca.SX
+    ) -> SymbolicParts:
         """The model's expressions.
 
         Args:
@@ -162,22 +170,34 @@ class FormationModel(ABC):
         z = desired - parts.states
         zdot = -parts.G @ u + parts.F @ leader_u
         geo = [leader, poses, desired]
-        self.states_fn = ca.Function("states", geo, [parts.states], ["leader", "poses", "desired"], ["s"])
+        self.states_fn = ca.Function(
+            "states", geo, [parts.states], ["leader", "poses", "desired"], ["s"]
+        )
         self.error_fn = ca.Function("error", geo, [z], ["leader", "poses", "desired"], ["z"])
         self.G_fn = ca.Function("G", [leader, poses, desired], [parts.G])
         self.F_fn = ca.Function("F", [leader, poses, desired], [parts.F])
         self.zdot_fn = ca.Function(
-            "zdot", [leader, poses, u, leader_u, desired], [zdot],
-            ["leader", "poses", "u", "leader_u", "desired"], ["zdot"],
+            "zdot",
+            [leader, poses, u, leader_u, desired],
+            [zdot],
+            ["leader", "poses", "u", "leader_u", "desired"],
+            ["zdot"],
         )
         self.region_fn = ca.Function(
-            "region", [leader, poses, leader_u, desired], [parts.region],
-            ["leader", "poses", "leader_u", "desired"], ["h"],
+            "region",
+            [leader, poses, leader_u, desired],
+            [parts.region],
+            ["leader", "poses", "leader_u", "desired"],
+            ["h"],
         )
-        self.singularity_fn = ca.Function("singularity", [leader, poses, desired], [parts.singularity])
+        self.singularity_fn = ca.Function(
+            "singularity", [leader, poses, desired], [parts.singularity]
+        )
 
     # -------------------------------------------------------- numeric access
-    def _args(self, leader: ArrayLike, poses: ArrayLike) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    def _args(
+        self, leader: ArrayLike, poses: ArrayLike
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         lp = np.asarray(leader, dtype=float).reshape(3)
         fp = np.asarray(poses, dtype=float).reshape(3 * self.n_followers)
         return lp, fp
@@ -211,7 +231,9 @@ class FormationModel(ABC):
         ui = np.asarray(leader_u, dtype=float).reshape(2)
         return np.asarray(self.zdot_fn(lp, fp, uu, ui, self.desired)).reshape(-1)
 
-    def terminal_region(self, leader: ArrayLike, poses: ArrayLike, leader_u: ArrayLike) -> NDArray[np.float64]:
+    def terminal_region(
+        self, leader: ArrayLike, poses: ArrayLike, leader_u: ArrayLike
+    ) -> NDArray[np.float64]:
         """Terminal-region constraint values ``h`` (eq. 21, 27); inside means ``h <= 0``."""
         lp, fp = self._args(leader, poses)
         ui = np.asarray(leader_u, dtype=float).reshape(2)

@@ -1,5 +1,8 @@
-"""The l-l model (paper eq. 5-7, corrected in MODEL_NOTES): follower ``j`` keeps ``l_ij`` and
-``psi_ij`` to the leader ``i``; follower ``k`` keeps ``l_ik`` to the leader and ``l_jk`` to ``j``."""
+"""The l-l model (paper eq. 5-7, corrected in MODEL_NOTES).
+
+Follower ``j`` keeps ``l_ij`` and ``psi_ij`` to the leader ``i``; follower ``k`` keeps
+``l_ik`` to the leader and ``l_jk`` to ``j``.
+"""
 
 from __future__ import annotations
 
@@ -23,7 +26,9 @@ class LLModel(FormationModel):
     state_names = ("l_ij", "psi_ij", "l_ik", "l_jk")
     angle_states = (False, True, False, False)
 
-    def symbolic(self, leader: ca.SX, poses: ca.SX, leader_u: ca.SX, desired: ca.SX) -> SymbolicParts:
+    def symbolic(
+        self, leader: ca.SX, poses: ca.SX, leader_u: ca.SX, desired: ca.SX
+    ) -> SymbolicParts:
         """See :meth:`FormationModel.symbolic`."""
         d = self.d
         xi, yi, thi = leader[0], leader[1], leader[2]

@@ -1,5 +1,7 @@
-"""The l-psi model (paper eq. 2-4, corrected in MODEL_NOTES): one follower ``j`` keeps a
-distance ``l_ij`` and a bearing ``psi_ij`` to its leader ``i``."""
+"""The l-psi model (paper eq. 2-4, corrected in MODEL_NOTES).
+
+One follower ``j`` keeps a distance ``l_ij`` and a bearing ``psi_ij`` to its leader ``i``.
+"""
 
 from __future__ import annotations
 
@@ -22,7 +24,9 @@ class LPsiModel(FormationModel):
     state_names = ("l_ij", "psi_ij")
     angle_states = (False, True)
 
-    def symbolic(self, leader: ca.SX, poses: ca.SX, leader_u: ca.SX, desired: ca.SX) -> SymbolicParts:
+    def symbolic(
+        self, leader: ca.SX, poses: ca.SX, leader_u: ca.SX, desired: ca.SX
+    ) -> SymbolicParts:
         """See :meth:`FormationModel.symbolic`."""
         d = self.d
         xi, yi, thi = leader[0], leader[1], leader[2]
@@ -42,6 +46,4 @@ class LPsiModel(FormationModel):
         z_psi = desired[1] - psi
         w_i = leader_u[1]
         region = ca.vertcat(z_l * ca.cos(psi), -z_psi * ca.sin(psi), z_psi * w_i)
-        return SymbolicParts(
-            states=ca.vertcat(l, psi), G=G, F=F, region=region, singularity=d / l
-        )
+        return SymbolicParts(states=ca.vertcat(l, psi), G=G, F=F, region=region, singularity=d / l)

@@ -61,9 +61,9 @@ class Leader(ABC):
     """
 
     @abstractmethod
-    def derivatives(self, t: NDArray[np.float64]) -> tuple[
-        NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]
-    ]:
+    def derivatives(
+        self, t: NDArray[np.float64]
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
         """Position, velocity and acceleration at times ``t`` (each ``(n, 2)``)."""
 
     def sample(self, times: ArrayLike) -> LeaderTrack:

@@ -16,7 +16,6 @@ from typing import Any, Protocol
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from formation_mpc.errors import SingularGeometryError
 from formation_mpc.formations.base import FormationModel
 from formation_mpc.leaders.base import LeaderTrack
 from formation_mpc.mpc.problem import MPCProblem, MPCSettings
@@ -116,7 +115,9 @@ class FormationMPC:
         """Times at which :meth:`step` needs the leader: the quadrature instants of ``[t, t+T]``."""
         return t + self.problem.quad_offsets
 
-    def step(self, t: float, poses: ArrayLike, leader: LeaderPreview) -> tuple[NDArray[np.float64], StepInfo]:
+    def step(
+        self, t: float, poses: ArrayLike, leader: LeaderPreview
+    ) -> tuple[NDArray[np.float64], StepInfo]:
         """One control step.
 
         Args:
@@ -141,13 +142,23 @@ class FormationMPC:
         prob = self.problem
         nf = self.model.n_followers
         p = prob.pack(poses, track.poses, track.inputs[-1])
-        res = self.solver.solve(self._guess, p, self.settings.max_iterations,
-                                self.settings.max_solve_time)
+        res = self.solver.solve(
+            self._guess, p, self.settings.max_iterations, self.settings.max_solve_time
+        )
         self.last_result = res
         plan = res.u.reshape(prob.N, nf, 2)
-        pred_poses, pred_err = prob.predict(res.u, p)
+        node_poses, node_z, _, _, tail, sing = prob.finish_fn(res.u, p, self._K)
+        pred_poses = np.asarray(node_poses).T.reshape(prob.N + 1, nf, 3)
+        pred_err = np.asarray(node_z).T
         command = self.robot.saturate(plan[0])
-        self._guess = self._next_guess(plan, pred_poses[-1], track.poses[-1])
+        # Eq. 13: shift the plan by one interval; the terminal law G^-1 K z at the predicted
+        # terminal state fills the last one (where G is singular, the last input is held).
+        tail = np.asarray(tail, dtype=float).reshape(nf, 2)
+        if abs(float(sing)) < 1e-6 or not np.all(np.isfinite(tail)):
+            tail = plan[-1]
+        self._guess = np.concatenate([plan[1:], self.robot.saturate(tail)[None]], axis=0).reshape(
+            -1
+        )
         h = res.h
         info = StepInfo(
             cost=res.cost,
@@ -160,15 +171,3 @@ class FormationMPC:
             plan=plan,
         )
         return command, info
-
-    def _next_guess(
-        self, plan: NDArray[np.float64], terminal_poses: NDArray[np.float64], leader_T: NDArray[np.float64]
-    ) -> NDArray[np.float64]:
-        """Eq. 13: the plan shifted by one interval, the terminal law filling the last one."""
-        try:
-            tail = self.model.terminal_control(leader_T, terminal_poses, self._K)
-        except SingularGeometryError:
-            tail = plan[-1]
-        tail = self.robot.saturate(tail)
-        guess = np.concatenate([plan[1:], tail[None, :, :]], axis=0)
-        return guess.reshape(-1)

@@ -29,6 +29,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from formation_mpc.errors import ConfigurationError
 from formation_mpc.formations.base import FormationModel, check_stability_condition
+from formation_mpc.mpc.codegen import CompileInfo, compile_functions
 from formation_mpc.robot import RobotSpec, arc_step_sym
 
 __all__ = ["MPCProblem", "MPCSettings"]
@@ -63,7 +64,7 @@ class MPCSettings:
     @property
     def n_intervals(self) -> int:
         """``N = horizon / step`` (validated to be a whole number)."""
-        return int(round(self.horizon / self.step))
+        return round(self.horizon / self.step)
 
     def validate(self, nz: int) -> None:
         """Raise :class:`ConfigurationError` naming the first bad setting."""
@@ -74,10 +75,13 @@ class MPCSettings:
         ratio = self.horizon / self.step
         if abs(ratio - round(ratio)) > 1e-9 * max(1.0, ratio) or round(ratio) < 1:
             raise ConfigurationError(
-                "mpc.step", f"must divide horizon={self.horizon} into whole intervals, got {self.step}"
+                "mpc.step",
+                f"must divide horizon={self.horizon} into whole intervals, got {self.step}",
             )
         if int(self.max_iterations) != self.max_iterations or self.max_iterations < 1:
-            raise ConfigurationError("mpc.max_iterations", f"must be an integer >= 1, got {self.max_iterations}")
+            raise ConfigurationError(
+                "mpc.max_iterations", f"must be an integer >= 1, got {self.max_iterations}"
+            )
         for name in ("P", "S", "K"):
             vals = getattr(self, name)
             if len(vals) != nz:
@@ -85,7 +89,9 @@ class MPCSettings:
         if self.solver not in ("sqp", "ipopt"):
             raise ConfigurationError("mpc.solver", f"must be 'sqp' or 'ipopt', got {self.solver!r}")
         if self.max_solve_time is not None and not (self.max_solve_time > 0):
-            raise ConfigurationError("mpc.max_solve_time", f"must be > 0 s, got {self.max_solve_time}")
+            raise ConfigurationError(
+                "mpc.max_solve_time", f"must be > 0 s, got {self.max_solve_time}"
+            )
         check_stability_condition(self.P, self.S, self.K)
         if nz == 4 and abs(self.S[0] - self.S[2]) > 1e-12:
             raise ConfigurationError(
@@ -109,9 +115,24 @@ class MPCProblem:
         linearize_fn: ``(u, p) -> (r, dr/du, h, dh/du)``.
         merit_parts_fn: ``(u, p) -> (J, h)``.
         predict_fn: ``(u, p) -> (poses at nodes (3nf x N+1), z at nodes (nz x N+1))``.
+        finish_fn: ``(u, p, K) -> (node poses, node errors, J, h, G^-1 K z_N, singularity)``.
+        qp_fn: ``(u, p, reg, rho) -> (H, g, A, ubA, J, h)``: the Gauss-Newton QP of one SQP
+            iteration in the variables ``[du, s]`` (step and terminal-region slacks).
+        linesearch_fn: ``(u, du, p, rho) -> (phi, J, viol)`` for the trial points
+            ``clip(u + alpha du)``, ``alpha`` in :attr:`alphas`.
+        compile_info: Whether (and how fast) the functions were compiled to C.
     """
 
-    def __init__(self, model: FormationModel, robot: RobotSpec, settings: MPCSettings) -> None:
+    #: Step lengths tried by the backtracking line search, longest first.
+    alphas = tuple(0.5**k for k in range(9))
+
+    def __init__(
+        self,
+        model: FormationModel,
+        robot: RobotSpec,
+        settings: MPCSettings,
+        compile: bool = True,
+    ) -> None:
         settings.validate(model.nz)
         self.model = model
         self.robot = robot
@@ -126,6 +147,10 @@ class MPCProblem:
         self.ubu = np.tile(np.tile(robot.upper, nf), self.N)
         self.n_p = 3 * nf + 3 * (2 * self.N + 1) + 2 + nz
         self._build()
+        self._build_sqp_functions()
+        self.compile_info = CompileInfo(False, False, 0.0, "", "compilation not requested")
+        if compile:
+            self._compile()
 
     # ------------------------------------------------------------ parameters
     def pack(
@@ -147,12 +172,14 @@ class MPCProblem:
         lp = np.asarray(leader_poses, dtype=float)
         if lp.shape != (2 * self.N + 1, 3):
             raise ValueError(f"leader_poses: expected shape {(2 * self.N + 1, 3)}, got {lp.shape}")
-        return np.concatenate([
-            np.asarray(poses, dtype=float).reshape(-1),
-            lp.reshape(-1),
-            np.asarray(leader_input_T, dtype=float).reshape(2),
-            des.reshape(-1),
-        ])
+        return np.concatenate(
+            [
+                np.asarray(poses, dtype=float).reshape(-1),
+                lp.reshape(-1),
+                np.asarray(leader_input_T, dtype=float).reshape(2),
+                des.reshape(-1),
+            ]
+        )
 
     # ---------------------------------------------------------------- build
     def _build(self) -> None:
@@ -214,11 +241,61 @@ class MPCProblem:
         self.linearize_fn = ca.Function(
             "linearize", [u, p], [r, ca.jacobian(r, u), h, ca.jacobian(h, u)]
         )
-        self.merit_parts_fn = ca.Function("merit_parts", [u, p], [J, h])
+        self.merit_parts_fn = ca.Function("fmpc_merit", [u, p], [J, h])
         self.predict_fn = ca.Function(
-            "predict", [u, p], [ca.horzcat(*node_poses), ca.horzcat(*node_z)]
+            "fmpc_predict", [u, p], [ca.horzcat(*node_poses), ca.horzcat(*node_z)]
+        )
+        # After a solve: prediction, cost, region and the terminal law of eq. 13 in one call.
+        gains = ca.SX.sym("K", nz)
+        G_T = m.G_fn(leader_q[-1], poses, desired)
+        tail = ca.solve(G_T, gains * zN)
+        sing = m.singularity_fn(leader_q[-1], poses, desired)
+        self.finish_fn = ca.Function(
+            "fmpc_finish",
+            [u, p, gains],
+            [ca.horzcat(*node_poses), ca.horzcat(*node_z), J, h, tail, sing],
         )
         self.nlp = {"x": u, "p": p, "f": J, "g": h}
+
+    def _build_sqp_functions(self) -> None:
+        n, nh = self.n_u, self.n_h
+        u = ca.SX.sym("u", n)
+        p = ca.SX.sym("p", self.n_p)
+        reg = ca.SX.sym("reg")
+        rho = ca.SX.sym("rho")
+        r, Jr, h, Jh = self.linearize_fn(u, p)
+        Huu = 2.0 * (Jr.T @ Jr) + 2.0 * reg * ca.SX.eye(n)
+        H = ca.diagcat(Huu, 2.0 * reg * ca.SX.eye(nh)) if nh else Huu
+        g = ca.vertcat(2.0 * (Jr.T @ r), rho * ca.SX.ones(nh, 1)) if nh else 2.0 * (Jr.T @ r)
+        A = ca.horzcat(Jh, -ca.SX.eye(nh)) if nh else ca.SX(0, n)
+        self.qp_fn = ca.Function(
+            "fmpc_qp", [u, p, reg, rho], [ca.densify(H), g, ca.densify(A), -h, ca.sumsqr(r), h]
+        )
+        # Merit of every trial step of the line search in one call.
+        hs = ca.SX.sym("h", nh)
+        viol_fn = ca.Function("viol", [hs], [ca.sum1(ca.fmax(hs, 0))] if nh else [ca.SX(0)])
+        um = ca.MX.sym("u", n)
+        dum = ca.MX.sym("du", n)
+        pm = ca.MX.sym("p", self.n_p)
+        rhom = ca.MX.sym("rho")
+        alphas = ca.DM(self.alphas).T
+        trials = ca.fmin(
+            ca.fmax(ca.repmat(um, 1, len(self.alphas)) + dum @ alphas, self.lbu), self.ubu
+        )
+        merit_map = self.merit_parts_fn.map(len(self.alphas))
+        Jv, hv = merit_map(trials, ca.repmat(pm, 1, len(self.alphas)))
+        viol = viol_fn.map(len(self.alphas))(hv) if nh else ca.MX.zeros(1, len(self.alphas))
+        self.linesearch_fn = ca.Function(
+            "fmpc_linesearch", [um, dum, pm, rhom], [Jv + rhom * viol, Jv, viol]
+        )
+
+    def _compile(self) -> None:
+        names = ("qp_fn", "linesearch_fn", "merit_parts_fn", "predict_fn", "finish_fn")
+        funcs = [getattr(self, a) for a in names]
+        compiled, info = compile_functions(funcs, tag=f"fmpc_{self.model.name.replace('-', '')}")
+        for attr, f in zip(names, funcs, strict=True):
+            setattr(self, attr, compiled[f.name()])
+        self.compile_info = info
 
     # ------------------------------------------------------------- helpers
     def cost(self, u: ArrayLike, p: ArrayLike) -> float:
@@ -231,7 +308,9 @@ class MPCProblem:
         _, h = self.merit_parts_fn(np.asarray(u, dtype=float), np.asarray(p, dtype=float))
         return np.asarray(h, dtype=float).reshape(-1)
 
-    def predict(self, u: ArrayLike, p: ArrayLike) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    def predict(
+        self, u: ArrayLike, p: ArrayLike
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """Predicted follower poses ``(N + 1, n_followers, 3)`` and errors ``(N + 1, nz)``."""
         P, Z = self.predict_fn(np.asarray(u, dtype=float), np.asarray(p, dtype=float))
         nf = self.model.n_followers

@@ -120,14 +120,42 @@ class GaussNewtonSQP:
             opts.update(print_iter=False, print_header=False, print_info=False)
         with _quiet_stdout():  # qpOASES prints a licence banner when it is first loaded
             self._qp = ca.conic("gn_qp", qp_solver, {"h": H, "a": A}, opts)
-        self._lin = problem.linearize_fn
-        self._merit_fn = problem.merit_parts_fn
+        self._iteration = self._build_iteration()
 
-    def _merit(self, u: NDArray[np.float64], p: NDArray[np.float64]) -> tuple[float, float, NDArray[np.float64]]:
-        J, h = self._merit_fn(u, p)
-        Jf = float(J)
-        hv = np.asarray(h, dtype=float).reshape(-1)
-        return Jf + self.penalty * float(np.sum(np.maximum(hv, 0.0))), Jf, hv
+    def _build_iteration(self) -> ca.Function:
+        """One SQP iteration as a single CasADi function (QP, line search and update)."""
+        prob = self.problem
+        n, nh = self._n, self._nh
+        u = ca.MX.sym("u", n)
+        p = ca.MX.sym("p", prob.n_p)
+        H, g, A, ubA, J, h = prob.qp_fn(u, p, self.reg, self.penalty)
+        lbx = ca.vertcat(prob.lbu - u, ca.DM.zeros(nh))
+        ubx = ca.vertcat(prob.ubu - u, ca.DM.inf(nh))
+        args = {"h": H, "g": g, "lbx": lbx, "ubx": ubx}
+        if nh:
+            args.update(a=A, lba=-ca.inf, uba=ubA)
+        du = self._qp(**args)["x"][:n]
+        viol = ca.sum1(ca.fmax(h, 0)) if nh else ca.MX(0)
+        phi = J + self.penalty * viol
+        # Armijo test on the l1 merit; its directional derivative along the step is
+        # g'du - rho * violation (Nocedal & Wright, eq. 18.29).
+        slope = ca.fmin(ca.dot(g[:n], du) - self.penalty * viol, 0)
+        phis, Js, viols = prob.linesearch_fn(u, du, p, self.penalty)
+        alpha, J_new, v_new = ca.MX(0), J, viol
+        for k in reversed(range(len(prob.alphas))):
+            a_k = prob.alphas[k]
+            ok = phis[k] <= phi + 1e-4 * a_k * slope
+            alpha = ca.if_else(ok, a_k, alpha)
+            J_new = ca.if_else(ok, Js[k], J_new)
+            v_new = ca.if_else(ok, viols[k], v_new)
+        u_new = ca.fmin(ca.fmax(u + alpha * du, prob.lbu), prob.ubu)
+        return ca.Function(
+            "fmpc_sqp_iteration",
+            [u, p],
+            [u_new, alpha, ca.mmax(ca.fabs(du)), J_new, v_new],
+            ["u", "p"],
+            ["u_next", "alpha", "step_inf", "J", "viol"],
+        )
 
     def solve(
         self,
@@ -139,66 +167,45 @@ class GaussNewtonSQP:
         """Improve the plan ``u0`` for parameters ``p`` in at most ``max_iterations`` QPs."""
         t0 = time.perf_counter()
         prob = self.problem
-        n, nh = self._n, self._nh
-        u = np.clip(np.asarray(u0, dtype=float), prob.lbu, prob.ubu)
-        phi, J, h = self._merit(u, p)
+        u = ca.DM(np.clip(np.asarray(u0, dtype=float), prob.lbu, prob.ubu))
+        pd = ca.DM(p)
         history: list[float] = []
         status = "max_iterations"
         it = 0
-        reg_eye = 2.0 * self.reg * np.eye(n)
         while it < max_iterations:
             if time_budget is not None and time.perf_counter() - t0 > time_budget:
                 status = "time_budget"
                 break
-            r, Jr, hh, Jh = self._lin(u, p)
-            r = np.asarray(r).reshape(-1)
-            Jr = np.asarray(Jr)
-            H = np.zeros((n + nh, n + nh))
-            H[:n, :n] = 2.0 * (Jr.T @ Jr) + reg_eye
-            g = np.zeros(n + nh)
-            g[:n] = 2.0 * (Jr.T @ r)
-            lbx = np.concatenate([prob.lbu - u, np.zeros(nh)])
-            ubx = np.concatenate([prob.ubu - u, np.full(nh, np.inf)])
-            if nh:
-                hh = np.asarray(hh).reshape(-1)
-                H[n:, n:] = 2.0 * self.reg * np.eye(nh)
-                g[n:] = self.penalty
-                A = np.hstack([np.asarray(Jh), -np.eye(nh)])
-                sol = self._qp(h=H, g=g, a=A, lba=-np.inf, uba=-hh, lbx=lbx, ubx=ubx)
-            else:
-                sol = self._qp(h=H, g=g, lbx=lbx, ubx=ubx)
+            u_next, alpha, step_inf, J, viol = self._iteration(u, pd)
             it += 1
-            if not self._qp.stats().get("success", False):
-                status = "qp_failed: " + str(self._qp.stats().get("return_status", "?"))
-                break
-            step = np.asarray(sol["x"]).reshape(-1)[:n]
-            if not np.all(np.isfinite(step)):
+            a, s = float(alpha), float(step_inf)
+            if not np.isfinite(s):
                 status = "qp_non_finite"
                 break
-            # Directional derivative of the l1 merit along the step (Nocedal & Wright 18.29).
-            viol = float(np.sum(np.maximum(h, 0.0)))
-            slope = float(g[:n] @ step) - self.penalty * viol
-            alpha = 1.0
-            accepted = False
-            for _ in range(self.max_backtracks + 1):
-                trial = np.clip(u + alpha * step, prob.lbu, prob.ubu)
-                phi_t, J_t, h_t = self._merit(trial, p)
-                if np.isfinite(phi_t) and phi_t <= phi + 1e-4 * alpha * min(slope, 0.0):
-                    accepted = True
-                    break
-                alpha *= 0.5
-            if not accepted:
-                status = "converged" if np.max(np.abs(step)) < 1e-6 else "line_search_stalled"
+            if a == 0.0:
+                status = "converged" if s < 1e-6 else "line_search_stalled"
                 break
-            u, phi, J, h = trial, phi_t, J_t, h_t
-            history.append(phi)
-            if np.max(np.abs(alpha * step)) < self.tol:
+            u = u_next
+            history.append(float(J) + self.penalty * float(viol))
+            if a * s < self.tol:
                 status = "converged"
                 break
-        elapsed = time.perf_counter() - t0
-        ok = bool(np.all(np.isfinite(u)) and np.isfinite(J)) and not status.startswith("qp_")
-        return SolveResult(u=u, cost=J, h=h, iterations=it, status=status, success=ok,
-                           solve_time=elapsed, history=history)
+        u_arr = np.asarray(u, dtype=float).reshape(-1)
+        Jf, hf = prob.merit_parts_fn(u, pd)
+        J_out, h = float(Jf), np.asarray(hf, dtype=float).reshape(-1)
+        ok = bool(np.all(np.isfinite(u_arr)) and np.isfinite(J_out)) and not status.startswith(
+            "qp_"
+        )
+        return SolveResult(
+            u=u_arr,
+            cost=J_out,
+            h=h,
+            iterations=it,
+            status=status,
+            success=ok,
+            solve_time=time.perf_counter() - t0,
+            history=history,
+        )
 
 
 class IpoptSolver:
@@ -212,7 +219,9 @@ class IpoptSolver:
 
     name = "ipopt"
 
-    def __init__(self, problem: MPCProblem, tol: float = 1e-10, options: dict | None = None) -> None:
+    def __init__(
+        self, problem: MPCProblem, tol: float = 1e-10, options: dict | None = None
+    ) -> None:
         self.problem = problem
         self.tol = tol
         self.options = dict(options or {})
@@ -220,11 +229,18 @@ class IpoptSolver:
 
     def _solver(self, max_iterations: int) -> ca.Function:
         if max_iterations not in self._solvers:
-            ipopt = {"print_level": 0, "max_iter": int(max_iterations), "tol": self.tol,
-                     "acceptable_iter": 0, "sb": "yes"}
+            ipopt = {
+                "print_level": 0,
+                "max_iter": int(max_iterations),
+                "tol": self.tol,
+                "acceptable_iter": 0,
+                "sb": "yes",
+            }
             ipopt.update(self.options)
             self._solvers[max_iterations] = ca.nlpsol(
-                "ipopt_mpc", "ipopt", self.problem.nlp,
+                "ipopt_mpc",
+                "ipopt",
+                self.problem.nlp,
                 {"ipopt": ipopt, "print_time": False, "error_on_fail": False},
             )
         return self._solvers[max_iterations]
@@ -250,10 +266,19 @@ class IpoptSolver:
         h = prob.region_values(u, p)
         status = str(stats.get("return_status", "?"))
         ok = bool(np.all(np.isfinite(u)) and np.isfinite(J)) and status not in (
-            "Invalid_Number_Detected", "Error_In_Step_Computation", "Not_Enough_Degrees_Of_Freedom",
+            "Invalid_Number_Detected",
+            "Error_In_Step_Computation",
+            "Not_Enough_Degrees_Of_Freedom",
         )
-        return SolveResult(u=u, cost=J, h=h, iterations=int(stats.get("iter_count", 0)),
-                           status=status, success=ok, solve_time=time.perf_counter() - t0)
+        return SolveResult(
+            u=u,
+            cost=J,
+            h=h,
+            iterations=int(stats.get("iter_count", 0)),
+            status=status,
+            success=ok,
+            solve_time=time.perf_counter() - t0,
+        )
 
 
 def make_solver(problem: MPCProblem) -> GaussNewtonSQP | IpoptSolver:

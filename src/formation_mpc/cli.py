@@ -1,0 +1,205 @@
+"""The ``formation-mpc`` command.
+
+Subcommands: ``list``, ``validate``, ``run``, ``plot`` and ``paper``. Errors in a scenario
+print one line per problem (file, field, what is wrong) and exit with status 2; a run that
+fails midway still writes what it computed and exits with status 1.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+from formation_mpc.errors import FormationMPCError, ScenarioError
+
+__all__ = ["main"]
+
+EXIT_OK, EXIT_FAILED, EXIT_USAGE = 0, 1, 2
+
+
+def _progress_printer(label: str, enabled: bool) -> Any:
+    if not enabled or not sys.stderr.isatty():
+        return None
+    last = [0.0]
+
+    def show(k: int, n: int) -> None:
+        now = time.monotonic()
+        if k == n or now - last[0] > 0.2:
+            last[0] = now
+            sys.stderr.write(f"\r{label}: step {k}/{n}")
+            if k == n:
+                sys.stderr.write("\n")
+            sys.stderr.flush()
+
+    return show
+
+
+def _load(ref: str) -> Any:
+    from formation_mpc.scenarios import load_scenario
+
+    return load_scenario(ref)
+
+
+def _cmd_list(args: argparse.Namespace) -> int:
+    from formation_mpc.scenarios import list_scenarios
+
+    rows = list_scenarios()
+    width = max((len(n) for n, _ in rows), default=0)
+    for name, desc in rows:
+        print(f"{name:<{width}}  {desc}")
+    return EXIT_OK
+
+
+def _cmd_validate(args: argparse.Namespace) -> int:
+    for ref in args.scenarios:
+        sc = _load(ref)
+        print(f"{ref}: ok ({sc.name}, model {sc.model}, {len(sc.follower_names)} follower(s))")
+    return EXIT_OK
+
+
+def run_one(
+    scenario: Any,
+    controller: str,
+    out_dir: Path,
+    *,
+    plot: bool,
+    progress: bool,
+    compare: Any = None,
+) -> tuple[Any, dict[str, Any]]:
+    """Simulate one scenario with one controller and write its results folder."""
+    from formation_mpc.output import write_run
+    from formation_mpc.sim import simulate
+
+    result = simulate(
+        scenario,
+        controller,
+        progress=_progress_printer(f"{scenario.name} [{controller}]", progress),
+    )
+    metrics = write_run(result, out_dir, scenario.to_yaml())
+    if plot:
+        result.plot(out_dir / "figure.png", compare=compare)
+    return result, metrics
+
+
+def _summary_line(metrics: dict[str, Any]) -> str:
+    parts = [f"{metrics['scenario']} [{metrics['controller']}]: {metrics['status']}"]
+    for name, f in metrics["followers"].items():
+        st = f["settling_time"]
+        fe = max(f["final_error"].values())
+        parts.append(
+            f"{name}: settled {'never' if st is None else f'at {st:.1f} s'}, final |z| {fe:.2e}"
+        )
+    if "solve_ms" in metrics:
+        parts.append(f"solve {metrics['solve_ms']['median']:.2f} ms median")
+    return "; ".join(parts)
+
+
+def _cmd_run(args: argparse.Namespace) -> int:
+    sc = _load(args.scenario)
+    out = Path(args.out) if args.out else Path("results") / sc.name
+    result, metrics = run_one(
+        sc, args.controller, out, plot=not args.no_plot, progress=not args.quiet
+    )
+    print(_summary_line(metrics))
+    print(f"wrote {out}/")
+    if result.status != "completed":
+        print(f"run {result.status}: {result.reason}", file=sys.stderr)
+        return EXIT_FAILED
+    return EXIT_OK
+
+
+def _cmd_plot(args: argparse.Namespace) -> int:
+    from formation_mpc.output import load_result
+
+    res = load_result(args.results_dir)
+    out = Path(args.out) if args.out else Path(args.results_dir) / "figure.png"
+    res.plot(out)
+    print(f"wrote {out}")
+    return EXIT_OK
+
+
+def _cmd_paper(args: argparse.Namespace) -> int:
+    from formation_mpc.reproduce import reproduce_paper
+
+    t0 = time.perf_counter()
+    summary = reproduce_paper(
+        Path(args.out), baseline=not args.no_baseline, progress=not args.quiet, echo=print
+    )
+    print(f"wrote {summary} ({time.perf_counter() - t0:.1f} s)")
+    return EXIT_OK
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser of ``formation-mpc``."""
+    p = argparse.ArgumentParser(
+        prog="formation-mpc",
+        description="Leader-following formation control of unicycle robots by MPC.",
+    )
+    p.add_argument("--debug", action="store_true", help="show tracebacks on errors")
+    sub = p.add_subparsers(dest="command", required=True)
+
+    s = sub.add_parser("list", help="list the registered scenarios")
+    s.set_defaults(func=_cmd_list)
+
+    s = sub.add_parser("validate", help="check scenario files without running them")
+    s.add_argument(
+        "scenarios", nargs="+", metavar="SCENARIO", help="a registered name or a YAML path"
+    )
+    s.set_defaults(func=_cmd_validate)
+
+    s = sub.add_parser("run", help="simulate a scenario and write results/<name>/")
+    s.add_argument("scenario", metavar="SCENARIO", help="a registered name or a YAML path")
+    s.add_argument("--out", help="output folder (default results/<name>)")
+    s.add_argument(
+        "--controller",
+        default="mpc",
+        choices=["mpc", "fl"],
+        help="mpc: the paper's MPC; fl: saturated feedback linearisation",
+    )
+    s.add_argument("--no-plot", action="store_true", help="skip figure.png")
+    s.add_argument("--quiet", action="store_true", help="no progress line")
+    s.set_defaults(func=_cmd_run)
+
+    s = sub.add_parser("plot", help="draw the three panels of a results folder")
+    s.add_argument("results_dir", metavar="RESULTS_DIR")
+    s.add_argument("--out", help="PNG path (default RESULTS_DIR/figure.png)")
+    s.set_defaults(func=_cmd_plot)
+
+    s = sub.add_parser("paper", help="reproduce every simulation of the paper (figures 2-9)")
+    s.add_argument("--out", default="results/paper", help="output folder (default results/paper)")
+    s.add_argument(
+        "--no-baseline", action="store_true", help="skip the feedback-linearisation runs"
+    )
+    s.add_argument("--quiet", action="store_true", help="no progress lines")
+    s.set_defaults(func=_cmd_paper)
+    return p
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the ``formation-mpc`` command; returns the exit status."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(args.func(args))
+    except ScenarioError as exc:
+        if args.debug:
+            raise
+        for line in str(exc).splitlines():
+            print(f"error: {line}", file=sys.stderr)
+        return EXIT_USAGE
+    except (FormationMPCError, FileNotFoundError, ValueError) as exc:
+        if args.debug:
+            raise
+        print(f"error: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+    except KeyboardInterrupt:
+        print("interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

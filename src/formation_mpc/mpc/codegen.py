@@ -1,0 +1,119 @@
+"""Compile CasADi functions to C once and reuse them from a disk cache.
+
+The C source CasADi generates for a problem is hashed; the shared library is built with the
+system C compiler only when no library of that hash is cached, so only the first run of a
+given problem pays for compilation. Without a working compiler the functions stay in
+CasADi's virtual machine: the controller still works, only slower, and says so once.
+
+The cache folder is ``$FORMATION_MPC_CACHE`` if set, else ``~/.cache/formation-mpc``.
+Set ``FORMATION_MPC_NO_COMPILE=1`` to skip compilation altogether.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import shutil
+import subprocess
+import tempfile
+import time
+import warnings
+from dataclasses import dataclass
+from pathlib import Path
+
+import casadi as ca
+
+__all__ = ["CompileInfo", "cache_dir", "compile_functions"]
+
+
+@dataclass(frozen=True)
+class CompileInfo:
+    """What :func:`compile_functions` did.
+
+    Attributes:
+        compiled: Whether the functions run as compiled C.
+        cached: Whether the library came from the cache (no compiler run).
+        seconds: Time spent generating and compiling (0 when cached).
+        library: Path of the shared library, or ``""``.
+        reason: Why the functions were not compiled (empty when they were).
+    """
+
+    compiled: bool
+    cached: bool
+    seconds: float
+    library: str
+    reason: str = ""
+
+
+def cache_dir() -> Path:
+    """The folder holding compiled problem libraries."""
+    env = os.environ.get("FORMATION_MPC_CACHE")
+    return Path(env) if env else Path.home() / ".cache" / "formation-mpc"
+
+
+def _compiler() -> str | None:
+    for name in (os.environ.get("CC", ""), "cc", "gcc", "clang"):
+        if name and shutil.which(name):
+            return name
+    return None
+
+
+def compile_functions(
+    functions: list[ca.Function], tag: str = "fmpc"
+) -> tuple[dict[str, ca.Function], CompileInfo]:
+    """Compiled versions of ``functions`` (by name), or the originals if that is impossible.
+
+    Args:
+        functions: CasADi functions with distinct names.
+        tag: Prefix of the library's file name.
+    """
+    originals = {f.name(): f for f in functions}
+    if os.environ.get("FORMATION_MPC_NO_COMPILE", "") not in ("", "0"):
+        return originals, CompileInfo(False, False, 0.0, "", "FORMATION_MPC_NO_COMPILE is set")
+    t0 = time.perf_counter()
+    gen = ca.CodeGenerator(f"{tag}.c", {"with_header": False})
+    for f in functions:
+        gen.add(f)
+    source = gen.dump()
+    digest = hashlib.sha256((source + ca.__version__).encode()).hexdigest()[:20]
+    folder = cache_dir()
+    lib = folder / f"{tag}_{digest}.so"
+    cached = lib.is_file()
+    if not cached:
+        cc = _compiler()
+        if cc is None:
+            return _fallback(originals, "no C compiler found (set CC)")
+        try:
+            folder.mkdir(parents=True, exist_ok=True)
+            with tempfile.TemporaryDirectory(dir=folder) as tmp:
+                c_file = Path(tmp) / f"{tag}.c"
+                c_file.write_text(source)
+                out = Path(tmp) / lib.name
+                proc = subprocess.run(
+                    [cc, "-O2", "-fPIC", "-shared", str(c_file), "-o", str(out), "-lm"],
+                    capture_output=True,
+                    text=True,
+                    timeout=300,
+                )
+                if proc.returncode != 0:
+                    return _fallback(originals, f"{cc} failed: {proc.stderr.strip()[:300]}")
+                os.replace(out, lib)
+        except (OSError, subprocess.SubprocessError) as exc:
+            return _fallback(originals, f"compilation failed: {exc}")
+    try:
+        compiled = {name: ca.external(name, str(lib)) for name in originals}
+    except RuntimeError as exc:
+        return _fallback(originals, f"could not load {lib}: {exc}")
+    seconds = 0.0 if cached else time.perf_counter() - t0
+    return compiled, CompileInfo(True, cached, seconds, str(lib))
+
+
+def _fallback(
+    originals: dict[str, ca.Function], reason: str
+) -> tuple[dict[str, ca.Function], CompileInfo]:
+    warnings.warn(
+        f"formation-mpc: running the MPC without compiled code ({reason}); it works, only slower",
+        RuntimeWarning,
+        stacklevel=3,
+    )
+    return originals, CompileInfo(False, False, 0.0, "", reason)

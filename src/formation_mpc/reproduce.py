@@ -1,0 +1,139 @@
+"""Reproduce every simulation of the paper's section 5 (figures 2-9) and tabulate them."""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+__all__ = ["PAPER_SCENARIOS", "reproduce_paper", "summary_table"]
+
+PAPER_SCENARIOS = tuple(f"paper-fig{i}" for i in range(2, 10))
+
+
+def _fmt(x: float | None, spec: str = ".2f") -> str:
+    return "never" if x is None else format(x, spec)
+
+
+def _row(m: dict[str, Any]) -> dict[str, Any]:
+    fol = m["followers"].values()
+    settle = [f["settling_time"] for f in fol]
+    dist_final = max(v for f in fol for k, v in f["final_error"].items() if not k.startswith("psi"))
+    ang_final = max(v for f in fol for k, v in f["final_error"].items() if k.startswith("psi"))
+    dist_rms = max(v for f in fol for k, v in f["rms_error"].items() if not k.startswith("psi"))
+    ang_rms = max(v for f in fol for k, v in f["rms_error"].items() if k.startswith("psi"))
+    cmds = [f["commands"] for f in fol]
+    return {
+        "scenario": m["scenario"],
+        "controller": m["controller"],
+        "status": m["status"],
+        "settling_time": None if any(s is None for s in settle) else max(settle),
+        "final_l": dist_final,
+        "final_psi": ang_final,
+        "rms_l": dist_rms,
+        "rms_psi": ang_rms,
+        "v_range": (min(c["v_min"] for c in cmds), max(c["v_max"] for c in cmds)),
+        "w_range": (min(c["w_min"] for c in cmds), max(c["w_max"] for c in cmds)),
+        "within_limits": all(c["within_limits"] for c in cmds),
+        "solve_ms": m.get("solve_ms", {}),
+        "iterations": m.get("iterations", {}),
+        "cost": m["closed_loop_cost"],
+        "terminal": m.get("terminal_region_held"),
+    }
+
+
+def summary_table(rows: list[dict[str, Any]], limits: dict[str, float]) -> str:
+    """A Markdown table of the reproduction, one row per scenario and controller."""
+    head = (
+        "| scenario | controller | settling time (s) | final max abs l~ (m) "
+        "| final max abs psi~ (rad) "
+        "| RMS l~ (m) | RMS psi~ (rad) | v range (m/s) | w range (rad/s) | in limits "
+        "| solve ms median / max | iterations mean / max | closed-loop cost |\n"
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|\n"
+    )
+    lines = []
+    for r in rows:
+        sm = r["solve_ms"]
+        it = r["iterations"]
+        lines.append(
+            f"| {r['scenario']} | {r['controller']} | {_fmt(r['settling_time'], '.1f')} "
+            f"| {r['final_l']:.1e} | {r['final_psi']:.1e} | {r['rms_l']:.3f} | {r['rms_psi']:.3f} "
+            f"| {r['v_range'][0]:.2f} .. {r['v_range'][1]:.2f} "
+            f"| {r['w_range'][0]:.2f} .. {r['w_range'][1]:.2f} "
+            f"| {'yes' if r['within_limits'] else 'NO'} "
+            f"| {sm.get('median', float('nan')):.2f} / {sm.get('max', float('nan')):.2f} "
+            f"| {it.get('mean', float('nan')):.1f} / {it.get('max', 0)} | {r['cost']:.4f} |"
+        )
+    note = (
+        f"\nLimits: 0 <= v <= {limits['v_max']:.2f} m/s, |w| <= {limits['w_max']:.4f} rad/s; "
+        f"hand-point offset d = {limits['d']} m (our assumption: the paper does not state d). "
+        "Settling: every formation error stays below 0.02 m / 0.05 rad to the end of the run. "
+        "Closed-loop cost: sum over steps of step * z'Pz.\n"
+    )
+    return head + "\n".join(lines) + "\n" + note
+
+
+def reproduce_paper(
+    out_dir: Path,
+    *,
+    baseline: bool = True,
+    progress: bool = False,
+    echo: Callable[[str], Any] = lambda s: None,
+    scenarios: tuple[str, ...] = PAPER_SCENARIOS,
+) -> Path:
+    """Run the paper's scenarios with the MPC (and the baseline), write figures and a summary.
+
+    Returns:
+        The path of ``summary.md``.
+    """
+    from formation_mpc.cli import _summary_line, run_one
+    from formation_mpc.scenarios import load_scenario
+
+    out_dir.mkdir(parents=True, exist_ok=True)
+    rows: list[dict[str, Any]] = []
+    limits: dict[str, float] = {}
+    results: dict[str, Any] = {}
+    for name in scenarios:
+        sc = load_scenario(name)
+        fl_res = None
+        if baseline:
+            fl_res, fl_m = run_one(sc, "fl", out_dir / name / "fl", plot=False, progress=progress)
+            echo(_summary_line(fl_m))
+        res, m = run_one(sc, "mpc", out_dir / name / "mpc", plot=False, progress=progress)
+        echo(_summary_line(m))
+        res.plot(out_dir / f"{name}.png", compare=fl_res)
+        limits = res.limits
+        results[name] = res
+        rows.append(_row(m))
+        if baseline:
+            rows.append(_row(fl_m))
+    text = "# Reproduction of the paper's section 5\n\n" + summary_table(rows, limits)
+    if "paper-fig5" in results and "paper-fig6" in results:
+        text += "\n" + _approach_note(results["paper-fig5"], results["paper-fig6"])
+    (out_dir / "summary.md").write_text(text)
+    (out_dir / "summary.json").write_text(json.dumps(rows, indent=2, default=str) + "\n")
+    return out_dir / "summary.md"
+
+
+def approach_distance(result: Any, t: float) -> float:
+    """Distance (m) from the follower's hand point to its desired slot at time ``t``."""
+    k = int(np.argmin(np.abs(result.times - t)))
+    l, psi = result.states[k, 0], result.states[k, 1]
+    ld, psid = result.desired[0], result.desired[1]
+    return float(np.hypot(l * np.cos(psi) - ld * np.cos(psid), l * np.sin(psi) - ld * np.sin(psid)))
+
+
+def _approach_note(fig5: Any, fig6: Any) -> str:
+    rows = []
+    for t in (1.0, 2.0, 4.0, 8.0):
+        rows.append(
+            f"| {t:.0f} | {approach_distance(fig5, t):.3f} | {approach_distance(fig6, t):.3f} |"
+        )
+    return (
+        "Figure 6 against figure 5 (same start; T = 1 s, step 0.1 s against T = 2 s, step 0.2 s): "
+        "distance from the follower's hand point to its slot behind the leader.\n\n"
+        "| t (s) | fig. 5 (m) | fig. 6 (m) |\n|---|---|---|\n" + "\n".join(rows) + "\n"
+    )
