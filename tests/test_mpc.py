@@ -198,3 +198,16 @@ def test_commands_stay_in_U_for_random_states(x, y, th, t, it, region):
     assert sc.robot_spec().contains(u)
     assert np.all(np.isfinite(ctrl.guess))
     assert sc.robot_spec().contains(ctrl.guess)
+
+
+def test_uncompiled_problem_gives_the_same_plan():
+    # The C code is generated from the same expressions; both routes agree to rounding.
+    _, ctrl, p = problem_at_start("paper-fig2")
+    from formation_mpc.mpc.problem import MPCProblem
+
+    plain = MPCProblem(ctrl.model, ctrl.robot, ctrl.settings, compile=False)
+    assert not plain.compile_info.compiled
+    a = GaussNewtonSQP(ctrl.problem).solve(np.zeros(plain.n_u), p, 5)
+    b = GaussNewtonSQP(plain).solve(np.zeros(plain.n_u), p, 5)
+    assert a.iterations == b.iterations
+    assert np.allclose(a.u, b.u, rtol=0, atol=1e-9)

@@ -58,6 +58,7 @@ def summary_table(rows: list[dict[str, Any]], limits: dict[str, float]) -> str:
     for r in rows:
         sm = r["solve_ms"]
         it = r["iterations"]
+        its = f"{it['mean']:.1f} / {it['max']}" if it else "-"
         lines.append(
             f"| {r['scenario']} | {r['controller']} | {_fmt(r['settling_time'], '.1f')} "
             f"| {r['final_l']:.1e} | {r['final_psi']:.1e} | {r['rms_l']:.3f} | {r['rms_psi']:.3f} "
@@ -65,7 +66,7 @@ def summary_table(rows: list[dict[str, Any]], limits: dict[str, float]) -> str:
             f"| {r['w_range'][0]:.2f} .. {r['w_range'][1]:.2f} "
             f"| {'yes' if r['within_limits'] else 'NO'} "
             f"| {sm.get('median', float('nan')):.2f} / {sm.get('max', float('nan')):.2f} "
-            f"| {it.get('mean', float('nan')):.1f} / {it.get('max', 0)} | {r['cost']:.4f} |"
+            f"| {its} | {r['cost']:.4f} |"
         )
     note = (
         f"\nLimits: 0 <= v <= {limits['v_max']:.2f} m/s, |w| <= {limits['w_max']:.4f} rad/s; "
@@ -119,21 +120,32 @@ def reproduce_paper(
 
 
 def approach_distance(result: Any, t: float) -> float:
-    """Distance (m) from the follower's hand point to its desired slot at time ``t``."""
+    """Distance (m) from the follower's hand point to its desired slot at sample time ``t``.
+
+    Raises:
+        ValueError: If ``t`` is not one of the run's sample times.
+    """
     k = int(np.argmin(np.abs(result.times - t)))
+    if abs(result.times[k] - t) > 1e-9:
+        raise ValueError(f"t = {t} s is not a sample time of {result.name}")
     l, psi = result.states[k, 0], result.states[k, 1]
     ld, psid = result.desired[0], result.desired[1]
     return float(np.hypot(l * np.cos(psi) - ld * np.cos(psid), l * np.sin(psi) - ld * np.sin(psid)))
 
 
 def _approach_note(fig5: Any, fig6: Any) -> str:
-    rows = []
-    for t in (1.0, 2.0, 4.0, 8.0):
-        rows.append(
-            f"| {t:.0f} | {approach_distance(fig5, t):.3f} | {approach_distance(fig6, t):.3f} |"
-        )
+    from formation_mpc.metrics import compute_metrics
+
+    times = np.round(np.arange(1.0, 3.01, 0.2), 10)  # instants both runs sample
+    rows = [
+        f"| {t:.1f} | {approach_distance(fig5, t):.3f} | {approach_distance(fig6, t):.3f} |"
+        for t in times
+    ]
+    s5 = compute_metrics(fig5)["followers"]["j"]["settling_time"]
+    s6 = compute_metrics(fig6)["followers"]["j"]["settling_time"]
     return (
         "Figure 6 against figure 5 (same start; T = 1 s, step 0.1 s against T = 2 s, step 0.2 s): "
-        "distance from the follower's hand point to its slot behind the leader.\n\n"
+        "distance from the follower's hand point to its slot, at instants both runs sample. "
+        f"Settling time: fig. 5 {_fmt(s5, '.1f')} s, fig. 6 {_fmt(s6, '.1f')} s.\n\n"
         "| t (s) | fig. 5 (m) | fig. 6 (m) |\n|---|---|---|\n" + "\n".join(rows) + "\n"
     )

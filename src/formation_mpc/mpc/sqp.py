@@ -121,6 +121,7 @@ class GaussNewtonSQP:
         with _quiet_stdout():  # qpOASES prints a licence banner when it is first loaded
             self._qp = ca.conic("gn_qp", qp_solver, {"h": H, "a": A}, opts)
         self._iteration = self._build_iteration()
+        self._silence_next_call = True
 
     def _build_iteration(self) -> ca.Function:
         """One SQP iteration as a single CasADi function (QP, line search and update)."""
@@ -176,7 +177,12 @@ class GaussNewtonSQP:
             if time_budget is not None and time.perf_counter() - t0 > time_budget:
                 status = "time_budget"
                 break
-            u_next, alpha, step_inf, J, viol = self._iteration(u, pd)
+            if self._silence_next_call:  # qpOASES prints a banner when its memory is set up
+                with _quiet_stdout():
+                    u_next, alpha, step_inf, J, viol = self._iteration(u, pd)
+                self._silence_next_call = False
+            else:
+                u_next, alpha, step_inf, J, viol = self._iteration(u, pd)
             it += 1
             a, s = float(alpha), float(step_inf)
             if not np.isfinite(s):

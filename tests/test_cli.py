@@ -1,0 +1,138 @@
+"""The command line: run, plot, list, validate, and the files a run writes."""
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from formation_mpc.cli import main
+from formation_mpc.output import load_result
+from formation_mpc.results import read_trajectory
+from formation_mpc.scenarios import load_scenario
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+@pytest.fixture(scope="module")
+def fig7_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("fig7")
+    assert main(["run", "paper-fig7", "--out", str(out), "--quiet"]) == 0
+    return out
+
+
+def test_list_shows_every_paper_scenario(capsys):
+    assert main(["list"]) == 0
+    text = capsys.readouterr().out
+    for i in range(2, 10):
+        assert f"paper-fig{i}" in text
+
+
+def test_trajectory_columns_and_rows(fig7_run):
+    cols = read_trajectory(fig7_run / "trajectory.csv")
+    expected = ["t", "leader_x", "leader_y", "leader_theta", "leader_v", "leader_w"]
+    for n in ("j", "k"):
+        expected += [f"{n}_{c}" for c in ("x", "y", "theta", "v", "w")]
+    expected += [
+        "l_ij",
+        "psi_ij",
+        "l_ik",
+        "l_jk",
+        "cost",
+        "iterations",
+        "status",
+        "solve_ms",
+        "terminal_ok",
+    ]
+    assert list(cols)[: len(expected)] == expected
+    t = np.array([float(v) for v in cols["t"]])
+    assert len(t) == 201  # 40 s at 0.2 s, plus the final poses
+    assert np.allclose(t, np.arange(201) * 0.2)
+    for c in ("j_v", "j_w", "k_v", "k_w", "cost", "status", "solve_ms"):
+        assert cols[c][-1] == ""  # no command after the last pose
+        assert all(v != "" for v in cols[c][:-1])
+
+
+def test_metrics_json(fig7_run):
+    m = json.loads((fig7_run / "metrics.json").read_text())
+    assert m["status"] == "completed"
+    assert set(m["followers"]) == {"j", "k"}
+    for f in m["followers"].values():
+        assert {"final_error", "rms_error", "max_error", "settling_time", "commands"} <= set(f)
+        assert f["commands"]["within_limits"] is True
+    assert m["solve_ms"]["median"] > 0
+
+
+def test_resolved_scenario_reproduces_the_run(fig7_run, tmp_path):
+    sc = load_scenario(str(fig7_run / "scenario.yaml"))
+    assert sc == load_scenario("paper-fig7")
+    assert (
+        main(
+            ["run", str(fig7_run / "scenario.yaml"), "--out", str(tmp_path), "--quiet", "--no-plot"]
+        )
+        == 0
+    )
+    a = read_trajectory(fig7_run / "trajectory.csv")
+    b = read_trajectory(tmp_path / "trajectory.csv")
+    for col in a:
+        if col != "solve_ms":  # wall time differs; everything else is deterministic
+            assert a[col] == b[col], col
+
+
+def test_plot_from_results_dir(fig7_run, tmp_path):
+    out = tmp_path / "again.png"
+    assert main(["plot", str(fig7_run), "--out", str(out)]) == 0
+    assert out.stat().st_size > 10_000
+    res = load_result(fig7_run)
+    assert res.commands.shape == (200, 2, 2)
+    assert (fig7_run / "figure.png").is_file()
+
+
+def test_baseline_controller(tmp_path):
+    assert (
+        main(
+            [
+                "run",
+                "paper-fig2",
+                "--controller",
+                "fl",
+                "--out",
+                str(tmp_path),
+                "--quiet",
+                "--no-plot",
+            ]
+        )
+        == 0
+    )
+    m = json.loads((tmp_path / "metrics.json").read_text())
+    assert m["controller"] == "fl"
+
+
+def test_bad_scenario_exits_2_naming_the_field(tmp_path, capsys):
+    bad = tmp_path / "bad.yaml"
+    text = (ROOT / "src/formation_mpc/scenarios/data/paper-fig2.yaml").read_text()
+    bad.write_text(text.replace("v_max: 0.8", "v_max: -0.8"))
+    assert main(["validate", str(bad)]) == 2
+    err = capsys.readouterr().err
+    assert "robot.v_max" in err and "Traceback" not in err
+    assert main(["run", str(bad), "--out", str(tmp_path / "r")]) == 2
+    assert not (tmp_path / "r").exists()
+
+
+def test_unknown_scenario_name(capsys):
+    assert main(["run", "no-such-scenario"]) == 2
+    assert "paper-fig2" in capsys.readouterr().err  # lists what exists
+
+
+def test_example_runs_headless():
+    proc = subprocess.run(
+        [sys.executable, str(ROOT / "examples/own_loop.py")],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert proc.returncode == 0, proc.stderr
+    last = proc.stdout.strip().splitlines()[-1]
+    assert "|z|=0.0000" in last  # settled by t = 16 s
