@@ -11,18 +11,80 @@ A run that fails or is interrupted midway returns what it computed, with ``statu
 
 from __future__ import annotations
 
+from collections import deque
 from collections.abc import Callable
+from dataclasses import dataclass
 from typing import Any, Protocol
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from formation_mpc.formations.base import FormationModel
-from formation_mpc.leaders.base import Leader
+from formation_mpc.leaders.base import Leader, LeaderState
+from formation_mpc.leaders.views import HeldLeader
 from formation_mpc.results import DIAGNOSTIC_COLUMNS, SimResult
 from formation_mpc.robot import RobotSpec, arc_step
 
-__all__ = ["Controller", "closed_loop", "simulate"]
+__all__ = ["Controller", "Disturbances", "closed_loop", "simulate"]
+
+
+@dataclass(frozen=True)
+class Disturbances:
+    """Imperfections of a simulated run; all off by default, all seeded.
+
+    Attributes:
+        seed: Seed of the run's random generator.
+        pose_noise: Standard deviations of the measurement noise on each follower's pose:
+            position (m, each axis) and heading (rad).
+        actuator_noise: Standard deviations of the noise on the executed ``v`` (m/s) and
+            ``w`` (rad/s); the command sent stays within the limits, the plant does not.
+        input_delay: Whole control steps between a command and its execution (the robots
+            hold still before the first command arrives).
+        leader_preview: ``"exact"`` (the virtual leader's future is known) or ``"hold"``
+            (only its current state: ``v, w`` held over the horizon).
+        leader_loss: Probability that the leader's message is lost at a step; the follower
+            then extrapolates the last state it received.
+    """
+
+    seed: int = 0
+    pose_noise: tuple[float, float] = (0.0, 0.0)
+    actuator_noise: tuple[float, float] = (0.0, 0.0)
+    input_delay: int = 0
+    leader_preview: str = "exact"
+    leader_loss: float = 0.0
+
+    @classmethod
+    def from_config(cls, cfg: Any) -> Disturbances:
+        """From a scenario's ``disturbances`` block (any object with these attributes)."""
+        if cfg is None:
+            return cls()
+        return cls(
+            seed=int(getattr(cfg, "seed", 0)),
+            pose_noise=tuple(float(x) for x in getattr(cfg, "pose_noise", (0.0, 0.0))),
+            actuator_noise=tuple(float(x) for x in getattr(cfg, "actuator_noise", (0.0, 0.0))),
+            input_delay=int(getattr(cfg, "input_delay", 0)),
+            leader_preview=str(getattr(cfg, "leader_preview", "exact")),
+            leader_loss=float(getattr(cfg, "leader_loss", 0.0)),
+        )
+
+
+class _LeaderChannel:
+    """What the followers receive of the leader at each step."""
+
+    def __init__(self, leader: Leader, dist: Disturbances, rng: np.random.Generator) -> None:
+        self.leader, self.dist, self.rng = leader, dist, rng
+        self.last: LeaderState | None = None
+        self.lost = 0
+
+    def view(self, t: float) -> Any:
+        lost = self.last is not None and self.rng.random() < self.dist.leader_loss
+        if lost:
+            self.lost += 1
+            return HeldLeader(self.last)  # type: ignore[arg-type]
+        self.last = self.leader.state(t)
+        if self.dist.leader_preview == "hold":
+            return HeldLeader(self.last)
+        return self.leader
 
 
 class Controller(Protocol):
@@ -43,10 +105,7 @@ class Controller(Protocol):
 
 def _diag_row(info: Any) -> dict[str, Any]:
     if hasattr(info, "as_row"):
-        row = dict(info.as_row())
-        if getattr(info, "fallback", ""):
-            row["fallback"] = info.fallback
-        return row
+        return dict(info.as_row())
     if isinstance(info, dict):
         return {k: v for k, v in info.items() if np.isscalar(v)}
     return {}
@@ -65,6 +124,7 @@ def closed_loop(
     follower_names: list[str] | None = None,
     stage_weights: ArrayLike | None = None,
     progress: Callable[[int, int], None] | None = None,
+    disturbances: Disturbances | None = None,
 ) -> SimResult:
     """Run ``controller`` in closed loop and return the record of the run.
 
@@ -80,7 +140,15 @@ def closed_loop(
         follower_names: Follower names (default ``j``, ``k``, ...).
         stage_weights: Diagonal of ``P`` for the closed-loop cost.
         progress: Called as ``progress(k, n_steps)`` after each step.
+        disturbances: Measurement and actuator noise, input delay and leader information
+            (default: none). The record holds the true poses and the commands in force.
     """
+    dist = disturbances or Disturbances()
+    rng = np.random.default_rng(dist.seed)
+    channel = _LeaderChannel(leader, dist, rng)
+    pending = deque(np.zeros((model.n_followers, 2)) for _ in range(dist.input_delay))
+    sig_pose = np.array([dist.pose_noise[0], dist.pose_noise[0], dist.pose_noise[1]])
+    sig_act = np.asarray(dist.actuator_noise, dtype=float)
     nf = model.n_followers
     poses = np.asarray(initial_poses, dtype=float).reshape(nf, 3).copy()
     names = follower_names or ["j", "k", "l", "m"][:nf]
@@ -97,13 +165,22 @@ def closed_loop(
             t = k * step
             times.append(t)
             f_poses.append(poses.copy())
-            u, info = controller.step(t, poses, leader)
+            measured = poses
+            if np.any(sig_pose > 0):
+                measured = poses + rng.normal(0.0, 1.0, poses.shape) * sig_pose
+            u, info = controller.step(t, measured, channel.view(t))
             cmd = robot.saturate(np.asarray(u, dtype=float).reshape(nf, 2))
             row = _diag_row(info)
             for key in list(diags) + [c for c in row if c not in diags]:
                 diags.setdefault(key, [""] * len(commands)).append(row.get(key, ""))
+            if dist.input_delay:
+                pending.append(cmd)
+                cmd = pending.popleft()
             commands.append(cmd)
-            poses = arc_step(poses, cmd, step)
+            executed = cmd
+            if np.any(sig_act > 0):
+                executed = cmd + rng.normal(0.0, 1.0, cmd.shape) * sig_act
+            poses = arc_step(poses, executed, step)
             if progress is not None:
                 progress(k + 1, n_steps)
         k = n_steps
@@ -161,6 +238,7 @@ def simulate(
     from formation_mpc.build import build_controller, build_model
 
     model = build_model(scenario)
+    dist = Disturbances.from_config(getattr(scenario, "disturbances", None))
     ctrl = (
         build_controller(scenario, controller, model=model)
         if isinstance(controller, str)
@@ -178,4 +256,5 @@ def simulate(
         follower_names=scenario.follower_names,
         stage_weights=scenario.mpc.P,
         progress=progress,
+        disturbances=dist,
     )

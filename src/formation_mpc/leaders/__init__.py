@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from formation_mpc.leaders.base import Leader, LeaderState, LeaderTrack
+from formation_mpc.leaders.views import HeldLeader
 from formation_mpc.leaders.paths import (
     LEADER_PARAMETERS,
     Circle,
@@ -15,6 +16,7 @@ from formation_mpc.leaders.paths import (
 )
 
 __all__ = [
+    "HeldLeader",
     "LEADER_PARAMETERS",
     "Circle",
     "Leader",

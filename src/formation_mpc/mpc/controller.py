@@ -5,6 +5,13 @@ interval of the plan, then build the next guess by shifting the plan one interva
 the last interval with the virtual terminal controller ``u = G^-1 K z`` evaluated on the
 predicted terminal state (saturated to the limits). The terminal controller only ever shapes
 this guess; it never drives a robot. The very first guess is zero input.
+
+Whatever the optimizer does, :meth:`FormationMPC.step` returns a finite command within the
+robot's limits. When the solver raises, fails, returns non-finite numbers, delivers its plan
+after ``max_solve_time``, or returns a plan that leaves the terminal region while the
+constructed plan keeps it, the command comes from the first usable of: the constructed plan
+of eq. 13 from the previous step, the saturated terminal controller at the current state,
+and a stop (``v = 0, w = 0``). ``StepInfo.fallback`` says which.
 """
 
 from __future__ import annotations
@@ -16,6 +23,7 @@ from typing import Any, Protocol
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from formation_mpc.errors import SingularGeometryError
 from formation_mpc.formations.base import FormationModel
 from formation_mpc.leaders.base import LeaderTrack
 from formation_mpc.mpc.problem import MPCProblem, MPCSettings
@@ -46,7 +54,10 @@ class StepInfo:
         predicted_poses: Predicted follower poses at the interval ends, ``(N + 1, nf, 3)``.
         predicted_errors: Predicted formation errors at the interval ends, ``(N + 1, nz)``.
         plan: The optimised inputs, ``(N, nf, 2)``.
-        fallback: Which fallback produced the command (``""`` when the optimizer's did).
+        fallback: Which fallback produced the command: ``""`` when the optimizer's plan did,
+            else ``"previous_plan"`` (the constructed plan of eq. 13 from the previous step),
+            ``"terminal_law"`` (the saturated terminal controller at the current state) or
+            ``"stop"`` (``v = 0, w = 0``), tried in that order.
     """
 
     cost: float
@@ -68,6 +79,7 @@ class StepInfo:
             "status": self.status,
             "solve_ms": self.solve_ms,
             "terminal_ok": self.terminal_ok,
+            "fallback": self.fallback,
         }
 
 
@@ -82,6 +94,8 @@ class FormationMPC:
         settings: MPC settings.
         solver: Optional solver object with the ``solve`` interface of
             :mod:`formation_mpc.mpc.sqp` (default: the one ``settings.solver`` names).
+        compile: Compile the problem's functions to C (cached on disk); ``False`` runs them
+            in CasADi's virtual machine (same results, slower, no compiler needed).
     """
 
     name = "mpc"
@@ -92,11 +106,12 @@ class FormationMPC:
         robot: RobotSpec,
         settings: MPCSettings,
         solver: Any = None,
+        compile: bool = True,
     ) -> None:
         self.model = model
         self.robot = robot
         self.settings = settings
-        self.problem = MPCProblem(model, robot, settings)
+        self.problem = MPCProblem(model, robot, settings, compile=compile)
         self.solver = solver if solver is not None else make_solver(self.problem)
         self._K = np.asarray(settings.K, dtype=float)
         self.reset()
@@ -104,6 +119,7 @@ class FormationMPC:
     def reset(self) -> None:
         """Forget the warm start: the next guess is zero input (the paper's first guess)."""
         self._guess = np.zeros(self.problem.n_u)
+        self._has_previous = False
         self.last_result: SolveResult | None = None
 
     @property
@@ -142,32 +158,95 @@ class FormationMPC:
         prob = self.problem
         nf = self.model.n_followers
         p = prob.pack(poses, track.poses, track.inputs[-1])
-        res = self.solver.solve(
-            self._guess, p, self.settings.max_iterations, self.settings.max_solve_time
-        )
+        guess = self._guess
+        fault, status, res = "", "", None
+        if not np.all(np.isfinite(p)):
+            fault, status = "non_finite_input", "non-finite measurement or leader state"
+        else:
+            try:
+                res = self.solver.solve(
+                    guess, p, self.settings.max_iterations, self.settings.max_solve_time
+                )
+                status = res.status
+            except Exception as exc:  # any solver fault falls back; the robot gets a command
+                fault, status = "solver_error", f"solver raised {type(exc).__name__}: {exc}"
         self.last_result = res
-        plan = res.u.reshape(prob.N, nf, 2)
-        node_poses, node_z, _, _, tail, sing = prob.finish_fn(res.u, p, self._K)
+        plan: NDArray[np.float64] | None = None
+        fallback = ""
+        if res is not None:
+            budget = self.settings.max_solve_time
+            if not res.success or not np.all(np.isfinite(res.u)):
+                fault = "solver_failed"
+            elif budget is not None and res.solve_time > budget:
+                fault = "time_budget"
+            elif self._outside_region(res.h) and self._has_previous:
+                # The constructed plan of eq. 13 keeps the terminal region when the previous
+                # plan did; prefer it to an optimised plan that leaves the region.
+                h_guess = prob.region_values(guess, p)
+                if np.all(np.isfinite(h_guess)) and not self._outside_region(h_guess):
+                    fault = "terminal_region"
+            if not fault:
+                plan = res.u.reshape(prob.N, nf, 2)
+        if plan is None:
+            plan, fallback = self._fallback_plan(guess, track, poses)
+        finished = self._finish(plan, p)
+        command = self.robot.saturate(plan[0])
+        self._has_previous = True
+        if finished is None:  # even the prediction failed (non-finite state): hold the plan
+            pred_poses = np.full((prob.N + 1, nf, 3), np.nan)
+            pred_err = np.full((prob.N + 1, self.model.nz), np.nan)
+            cost, h = float("nan"), np.full(prob.n_h, np.nan)
+            self._guess = np.concatenate([plan[1:], plan[-1:]], axis=0).reshape(-1)
+        else:
+            pred_poses, pred_err, cost, h = finished
+        info = StepInfo(
+            cost=cost,
+            iterations=0 if res is None else res.iterations,
+            status=status if not fault else f"{fault}: {status}",
+            solve_ms=(time.perf_counter() - t_start) * 1e3,
+            terminal_ok=bool(not self._outside_region(h)) if h.size else True,
+            predicted_poses=pred_poses,
+            predicted_errors=pred_err,
+            plan=plan,
+            fallback=fallback,
+        )
+        return command, info
+
+    @staticmethod
+    def _outside_region(h: NDArray[np.float64], tol: float = 1e-6) -> bool:
+        return bool(h.size) and not bool(np.all(h <= tol))
+
+    def _fallback_plan(
+        self, guess: NDArray[np.float64], track: LeaderTrack, poses: NDArray[np.float64]
+    ) -> tuple[NDArray[np.float64], str]:
+        """The documented order: previous constructed plan, terminal law, stop."""
+        prob, nf = self.problem, self.model.n_followers
+        if self._has_previous and np.all(np.isfinite(guess)):
+            return guess.reshape(prob.N, nf, 2).copy(), "previous_plan"
+        try:
+            u = self.model.terminal_control(track.poses[0], poses, self._K)
+            if np.all(np.isfinite(u)):
+                u = self.robot.saturate(u)
+                return np.repeat(u[None], prob.N, axis=0), "terminal_law"
+        except (SingularGeometryError, np.linalg.LinAlgError, ValueError, RuntimeError):
+            pass
+        return np.zeros((prob.N, nf, 2)), "stop"
+
+    def _finish(
+        self, plan: NDArray[np.float64], p: NDArray[np.float64]
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64], float, NDArray[np.float64]] | None:
+        """Predict the applied plan and store the next guess (eq. 13)."""
+        prob, nf = self.problem, self.model.n_followers
+        if not np.all(np.isfinite(p)):
+            return None
+        node_poses, node_z, J, h, tail, sing = prob.finish_fn(plan.reshape(-1), p, self._K)
         pred_poses = np.asarray(node_poses).T.reshape(prob.N + 1, nf, 3)
         pred_err = np.asarray(node_z).T
-        command = self.robot.saturate(plan[0])
         # Eq. 13: shift the plan by one interval; the terminal law G^-1 K z at the predicted
         # terminal state fills the last one (where G is singular, the last input is held).
         tail = np.asarray(tail, dtype=float).reshape(nf, 2)
         if abs(float(sing)) < 1e-6 or not np.all(np.isfinite(tail)):
             tail = plan[-1]
-        self._guess = np.concatenate([plan[1:], self.robot.saturate(tail)[None]], axis=0).reshape(
-            -1
-        )
-        h = res.h
-        info = StepInfo(
-            cost=res.cost,
-            iterations=res.iterations,
-            status=res.status,
-            solve_ms=(time.perf_counter() - t_start) * 1e3,
-            terminal_ok=bool(np.all(h <= 1e-6)) if h.size else True,
-            predicted_poses=pred_poses,
-            predicted_errors=pred_err,
-            plan=plan,
-        )
-        return command, info
+        nxt = np.concatenate([plan[1:], self.robot.saturate(tail)[None]], axis=0)
+        self._guess = self.robot.saturate(nxt).reshape(-1)
+        return pred_poses, pred_err, float(J), np.asarray(h, dtype=float).reshape(-1)

@@ -88,7 +88,10 @@ class GaussNewtonSQP:
         regularization: Levenberg-Marquardt term added to the Gauss-Newton Hessian.
         penalty: l1 penalty on terminal-region violation (merit and QP slacks).
         tol: Step size (inf-norm) below which the iteration stops as converged.
-        max_backtracks: Backtracking steps of the line search.
+        qp_solver: CasADi QP plugin of the iterations (qpOASES by default).
+        backup_qp_solver: Plugin that retries an iteration whose QP the first one could not
+            solve (qpOASES can fail to factorise a degenerate working set; DAQP then
+            solves the same QP). The step lengths tried are ``problem.alphas``.
     """
 
     name = "sqp"
@@ -99,31 +102,37 @@ class GaussNewtonSQP:
         regularization: float = 1e-6,
         penalty: float = 10.0,
         tol: float = 1e-8,
-        max_backtracks: int = 8,
         qp_solver: str = "qpoases",
+        backup_qp_solver: str | None = "daqp",
     ) -> None:
         self.problem = problem
         self.reg = regularization
         self.penalty = penalty
         self.tol = tol
-        self.max_backtracks = max_backtracks
-        n, nh = problem.n_u, problem.n_h
-        self._n = n
-        self._nh = nh
-        nx = n + nh
+        self._n = problem.n_u
+        self._nh = problem.n_h
+        self._iteration = self._build_iteration(self._make_qp(qp_solver))
+        self._backup = (
+            self._build_iteration(self._make_qp(backup_qp_solver)) if backup_qp_solver else None
+        )
+        self._silence_next_call = True
+        self._iteration_estimate = 0.0
+        #: How many iterations the backup QP solver has had to redo.
+        self.backup_calls = 0
+
+    def _make_qp(self, plugin: str) -> ca.Function:
+        nx, nh = self._n + self._nh, self._nh
         H = ca.Sparsity.dense(nx, nx)
-        A = ca.Sparsity.dense(max(nh, 1), nx) if nh else ca.Sparsity(0, nx)
+        A = ca.Sparsity.dense(nh, nx) if nh else ca.Sparsity(0, nx)
         opts: dict = {"error_on_fail": False}
-        if qp_solver == "qpoases":
+        if plugin == "qpoases":
             opts.update(printLevel="none", sparse=False)
-        elif qp_solver == "qrqp":
+        elif plugin == "qrqp":
             opts.update(print_iter=False, print_header=False, print_info=False)
         with _quiet_stdout():  # qpOASES prints a licence banner when it is first loaded
-            self._qp = ca.conic("gn_qp", qp_solver, {"h": H, "a": A}, opts)
-        self._iteration = self._build_iteration()
-        self._silence_next_call = True
+            return ca.conic(f"gn_qp_{plugin}", plugin, {"h": H, "a": A}, opts)
 
-    def _build_iteration(self) -> ca.Function:
+    def _build_iteration(self, qp: ca.Function) -> ca.Function:
         """One SQP iteration as a single CasADi function (QP, line search and update)."""
         prob = self.problem
         n, nh = self._n, self._nh
@@ -135,7 +144,7 @@ class GaussNewtonSQP:
         args = {"h": H, "g": g, "lbx": lbx, "ubx": ubx}
         if nh:
             args.update(a=A, lba=-ca.inf, uba=ubA)
-        du = self._qp(**args)["x"][:n]
+        du = qp(**args)["x"][:n]
         viol = ca.sum1(ca.fmax(h, 0)) if nh else ca.MX(0)
         phi = J + self.penalty * viol
         # Armijo test on the l1 merit; its directional derivative along the step is
@@ -158,6 +167,22 @@ class GaussNewtonSQP:
             ["u_next", "alpha", "step_inf", "J", "viol"],
         )
 
+    def _iterate(self, u: ca.DM, p: ca.DM) -> tuple[ca.DM, ...]:
+        """One iteration with the main QP solver, retried with the backup on failure."""
+        try:
+            if self._silence_next_call:  # qpOASES prints a banner when its memory is set up
+                with _quiet_stdout():
+                    out = self._iteration(u, p)
+                self._silence_next_call = False
+            else:
+                out = self._iteration(u, p)
+        except RuntimeError:
+            if self._backup is None:
+                raise
+            self.backup_calls += 1
+            out = self._backup(u, p)
+        return out
+
     def solve(
         self,
         u0: NDArray[np.float64],
@@ -174,15 +199,21 @@ class GaussNewtonSQP:
         status = "max_iterations"
         it = 0
         while it < max_iterations:
-            if time_budget is not None and time.perf_counter() - t0 > time_budget:
-                status = "time_budget"
+            # Stop when the next iteration would not finish within the budget (its length
+            # estimated from the iterations seen so far).
+            if time_budget is not None:
+                if time.perf_counter() - t0 + self._iteration_estimate > time_budget:
+                    status = "time_budget"
+                    break
+            t_it = time.perf_counter()
+            try:
+                u_next, alpha, step_inf, J, viol = self._iterate(u, pd)
+            except RuntimeError as exc:  # the QP solver(s) gave up on this linearisation
+                status = f"qp_failed: {str(exc).splitlines()[0][:120]}"
                 break
-            if self._silence_next_call:  # qpOASES prints a banner when its memory is set up
-                with _quiet_stdout():
-                    u_next, alpha, step_inf, J, viol = self._iteration(u, pd)
-                self._silence_next_call = False
-            else:
-                u_next, alpha, step_inf, J, viol = self._iteration(u, pd)
+            self._iteration_estimate = max(
+                0.8 * self._iteration_estimate, time.perf_counter() - t_it
+            )
             it += 1
             a, s = float(alpha), float(step_inf)
             if not np.isfinite(s):
@@ -199,9 +230,9 @@ class GaussNewtonSQP:
         u_arr = np.asarray(u, dtype=float).reshape(-1)
         Jf, hf = prob.merit_parts_fn(u, pd)
         J_out, h = float(Jf), np.asarray(hf, dtype=float).reshape(-1)
-        ok = bool(np.all(np.isfinite(u_arr)) and np.isfinite(J_out)) and not status.startswith(
-            "qp_"
-        )
+        # A failed QP after accepted iterations still leaves an improved, usable plan.
+        failed = status.startswith("qp_") and not history
+        ok = bool(np.all(np.isfinite(u_arr)) and np.isfinite(J_out)) and not failed
         return SolveResult(
             u=u_arr,
             cost=J_out,

@@ -1,0 +1,211 @@
+"""Faults forced on the controller: every command stays finite and in U, fallbacks recorded."""
+
+import time
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from formation_mpc.formations import LLModel, LPsiModel
+from formation_mpc.leaders import Circle
+from formation_mpc.metrics import compute_metrics
+from formation_mpc.mpc import FormationMPC, MPCSettings
+from formation_mpc.mpc.sqp import SolveResult
+from formation_mpc.robot import RobotSpec, arc_step
+from formation_mpc.sim import closed_loop
+
+ROBOT = RobotSpec()
+LEADER = Circle(radius=0.8, rate=0.5)
+START = np.array([[1.0, -0.8, np.pi / 2]])
+
+
+def controller(**kw):
+    return FormationMPC(LPsiModel(0.1, [0.5, np.pi]), ROBOT, MPCSettings(**kw))
+
+
+class Faulty:
+    """Wraps the real solver; from call number `after` on, misbehaves as told."""
+
+    def __init__(self, inner, mode, after=1):
+        self.inner, self.mode, self.after, self.calls = inner, mode, after, 0
+
+    def solve(self, u0, p, max_iterations, time_budget=None):
+        self.calls += 1
+        res = self.inner.solve(u0, p, max_iterations, time_budget)
+        if self.calls <= self.after:
+            return res
+        if self.mode == "raise":
+            raise RuntimeError("optimizer crashed")
+        if self.mode == "nan":
+            res.u = np.full_like(res.u, np.nan)
+            res.cost = float("nan")
+            return res
+        if self.mode == "slow":
+            time.sleep(0.02)
+            res.solve_time = 0.02
+            return res
+        if self.mode == "leave_region":
+            # A plan that drives straight at full speed: its terminal state is far outside.
+            res.u = np.tile([0.8, 0.0], len(res.u) // 2)
+            res.h = np.array([1.0, 0.0, 0.0])
+            return res
+        raise AssertionError(self.mode)
+
+
+def run_steps(ctrl, n=3, poses=START):
+    """A short closed loop (exact plant), checking every command."""
+    out = []
+    for k in range(n):
+        u, info = ctrl.step(0.2 * k, poses, LEADER)
+        assert np.all(np.isfinite(u)) and ROBOT.contains(u)
+        out.append(info)
+        poses = arc_step(poses, u, 0.2)
+    return out
+
+
+@pytest.mark.parametrize(("mode", "budget"), [("raise", None), ("nan", None), ("slow", 0.01)])
+def test_fault_after_a_good_step_uses_previous_plan(mode, budget):
+    ctrl = controller(max_solve_time=budget)
+    ctrl.solver = Faulty(ctrl.solver, mode, after=1)
+    infos = run_steps(ctrl, 3)
+    assert infos[0].fallback == ""
+    assert [i.fallback for i in infos[1:]] == ["previous_plan", "previous_plan"]
+    # The fallback applies the first interval of the constructed plan (eq. 13).
+    assert np.allclose(infos[1].plan[:-1], infos[0].plan[1:])
+
+
+def test_fault_at_the_first_step_uses_terminal_law_then_stop():
+    ctrl = controller()
+    ctrl.solver = Faulty(ctrl.solver, "raise", after=0)
+    u, info = ctrl.step(0.0, START, LEADER)
+    assert info.fallback == "terminal_law"
+    assert "solver raised RuntimeError" in info.status
+    # Singular geometry for the terminal law too (hand point on the leader): stop.
+    ctrl.reset()
+    on_leader = np.array([[0.8 - 0.1, 0.0, 0.0]])
+    u, info = ctrl.step(0.0, on_leader, LEADER)
+    assert info.fallback == "stop"
+    assert np.array_equal(u, [[0.0, 0.0]])
+
+
+def test_real_time_budget_too_small():
+    ctrl = controller(max_solve_time=1e-7)
+    infos = run_steps(ctrl, 3)
+    assert all(i.iterations == 0 for i in infos)
+    assert all("time_budget" in i.status for i in infos)
+    assert infos[1].fallback == "previous_plan"
+
+
+def test_plan_leaving_the_region_is_replaced_by_the_constructed_plan():
+    # The paper's terminal law gives u = 0 at z = 0, so the constructed plan of eq. 13
+    # usually leaves the terminal region once the formation holds (see README). To exercise
+    # the rule, hand the controller a guess that keeps the region (the solved plan itself)
+    # and a solver whose plan leaves it.
+    ctrl = controller()
+    poses = START
+    for k in range(20):
+        u, _ = ctrl.step(0.2 * k, poses, LEADER)
+        poses = arc_step(poses, u, 0.2)
+    t = 20 * 0.2
+    tr = LEADER.sample(ctrl.preview_times(t))
+    p = ctrl.problem.pack(poses, tr.poses, tr.inputs[-1])
+    good = ctrl.solver.solve(ctrl._guess, p, 50)
+    assert np.all(good.h <= 1e-6)
+    ctrl._guess = good.u.copy()
+    ctrl.solver = Faulty(ctrl.solver, "leave_region", after=0)
+    u, info = ctrl.step(t, poses, LEADER)
+    assert info.fallback == "previous_plan"
+    assert info.status.startswith("terminal_region")
+    assert info.terminal_ok
+    assert np.allclose(u, good.u[:2])
+
+
+def test_unreachable_region_keeps_best_effort_plan():
+    # 10 m away: no plan of 2 s at 0.8 m/s reaches the region; nothing to fall back to that
+    # keeps it either, so the optimizer's plan is applied and terminal_ok reports the miss.
+    far = np.array([[10.0, -10.0, 0.0]])
+    infos = run_steps(controller(), 3, far)
+    assert not any(i.terminal_ok for i in infos)
+    assert all(i.fallback == "" for i in infos[1:])
+
+
+@pytest.mark.parametrize("sep", [1e-3, 1e-9, 0.0])
+def test_tiny_separation_never_gives_nan(sep):
+    lp = LEADER.state(0.0).pose
+    hand = lp[:2] + sep * np.array([1.0, 0.0])
+    for model in (
+        LPsiModel(0.1, [0.5, np.pi]),
+        LLModel(0.1, [0.5, 3 * np.pi / 4, 0.5, 0.5 * np.sqrt(2)]),
+    ):
+        poses = np.array([[hand[0] - 0.1, hand[1], 0.0], [0.3, -0.9, 1.0]])[: model.n_followers]
+        ctrl = FormationMPC(
+            model, ROBOT, MPCSettings(P=(0.5,) * model.nz, S=(1.0,) * model.nz, K=(0.8,) * model.nz)
+        )
+        for k in range(3):
+            u, info = ctrl.step(0.2 * k, poses, LEADER)
+            assert np.all(np.isfinite(u)) and ROBOT.contains(u)
+            assert np.all(np.isfinite(ctrl.guess))
+
+
+def test_non_finite_measurement():
+    ctrl = controller()
+    run_steps(ctrl, 1)
+    u, info = ctrl.step(0.2, np.array([[np.nan, 0.0, 0.0]]), LEADER)
+    assert ROBOT.contains(u)
+    assert info.fallback == "previous_plan"
+    assert info.status.startswith("non_finite_input")
+
+
+def test_fallbacks_are_counted_in_metrics():
+    ctrl = controller()
+    ctrl.solver = Faulty(ctrl.solver, "raise", after=5)
+    res = closed_loop(
+        model=ctrl.model,
+        robot=ROBOT,
+        leader=LEADER,
+        initial_poses=START,
+        duration=2.0,
+        step=0.2,
+        controller=ctrl,
+        stage_weights=[0.5, 0.5],
+    )
+    m = compute_metrics(res)
+    assert m["fallbacks"] == {"previous_plan": 5}
+    assert res.status == "completed"
+
+
+@given(
+    x=st.floats(-3, 3),
+    y=st.floats(-3, 3),
+    th=st.floats(-10, 10),
+    t=st.floats(0, 30),
+    n=st.sampled_from([2, 5, 10]),
+    step=st.sampled_from([0.1, 0.2, 0.5]),
+    it=st.integers(1, 8),
+    region=st.booleans(),
+    v_max=st.floats(0.05, 2.0),
+    w_max=st.floats(0.05, 4.0),
+    d=st.floats(0.01, 0.5),
+    p=st.floats(0.01, 1.0),
+    ratio=st.floats(1.0, 10.0),
+)
+@settings(max_examples=30, deadline=None)
+def test_commands_in_U_for_random_states_and_settings(
+    x, y, th, t, n, step, it, region, v_max, w_max, d, p, ratio
+):
+    robot = RobotSpec(d=d, v_max=v_max, w_max=w_max)
+    # S*K = ratio * P keeps the stability condition P <= S K.
+    s = MPCSettings(
+        horizon=n * step,
+        step=step,
+        max_iterations=it,
+        P=(p, p),
+        S=(1.0, 1.0),
+        K=(ratio * p, ratio * p),
+        terminal_region=region,
+    )
+    ctrl = FormationMPC(LPsiModel(d, [0.5, np.pi]), robot, s, compile=False)
+    for k in range(2):
+        u, _ = ctrl.step(t + k * step, np.array([[x, y, th]]), LEADER)
+        assert np.all(np.isfinite(u)) and robot.contains(u)

@@ -1,0 +1,75 @@
+"""Disturbances: seeded, reproducible, and the paper's formations survive measurement noise."""
+
+import numpy as np
+import pytest
+
+from formation_mpc.build import build_controller, build_model
+from formation_mpc.leaders import HeldLeader
+from formation_mpc.reproduce import PAPER_SCENARIOS
+from formation_mpc.scenarios import load_scenario
+from formation_mpc.sim import Disturbances, closed_loop
+
+# Issue 5: with 1 cm / 0.01 rad of pose noise the errors over the last 10 s stay below
+# three times the noise-free thresholds of issue 3 (0.02 m, 0.05 rad).
+L_TOL, PSI_TOL = 3 * 0.02, 3 * 0.05
+
+
+def run(name, dist, duration=None):
+    sc = load_scenario(name)
+    model = build_model(sc)
+    return closed_loop(
+        model=model,
+        robot=sc.robot_spec(),
+        leader=sc.build_leader(),
+        initial_poses=sc.initial_poses,
+        duration=duration or sc.duration,
+        step=sc.mpc.step,
+        controller=build_controller(sc, model=model),
+        stage_weights=sc.mpc.P,
+        disturbances=dist,
+    )
+
+
+@pytest.mark.parametrize("name", PAPER_SCENARIOS)
+def test_formation_settles_under_measurement_noise(name):
+    res = run(name, Disturbances(seed=0, pose_noise=(0.01, 0.01)))
+    assert res.status == "completed"
+    assert load_scenario(name).robot_spec().contains(res.commands)
+    last = np.abs(res.errors[res.times >= res.times[-1] - 10.0])
+    for i, is_angle in enumerate(res.angle_states):
+        assert last[:, i].max() < (PSI_TOL if is_angle else L_TOL), res.state_names[i]
+
+
+def test_disturbed_runs_are_reproducible_and_seeded():
+    d = Disturbances(seed=3, pose_noise=(0.01, 0.01), actuator_noise=(0.02, 0.05), leader_loss=0.3)
+    a = run("paper-fig2", d, duration=4.0)
+    b = run("paper-fig2", d, duration=4.0)
+    c = run("paper-fig2", Disturbances(**{**d.__dict__, "seed": 4}), duration=4.0)
+    assert np.array_equal(a.follower_poses, b.follower_poses)
+    assert not np.array_equal(a.follower_poses, c.follower_poses)
+
+
+def test_input_delay_shifts_the_commands():
+    clean = run("paper-fig2", Disturbances(), duration=4.0)
+    late = run("paper-fig2", Disturbances(input_delay=2), duration=4.0)
+    assert np.array_equal(late.commands[:2], np.zeros((2, 1, 2)))  # nothing arrived yet
+    # The first command computed is the same (same state); it is applied two steps later.
+    assert np.allclose(late.commands[2], clean.commands[0])
+
+
+def test_held_leader_extrapolates_an_arc():
+    sc = load_scenario("paper-fig2")
+    leader = sc.build_leader()
+    held = HeldLeader(leader.state(1.0))
+    tr = held.sample([1.0, 2.0, 3.0])
+    truth = leader.sample([1.0, 2.0, 3.0])
+    # A circle leader has constant v, w: holding them reproduces its path exactly.
+    assert np.allclose(tr.poses, truth.poses, atol=1e-12)
+    assert np.allclose(tr.inputs, truth.inputs)
+
+
+def test_unknown_future_and_lost_messages_still_form_the_pattern():
+    for dist in (Disturbances(leader_preview="hold"), Disturbances(seed=1, leader_loss=0.2)):
+        res = run("paper-fig5", dist)
+        last = np.abs(res.errors[res.times >= res.times[-1] - 10.0])
+        assert last[:, 0].max() < L_TOL and last[:, 1].max() < PSI_TOL
