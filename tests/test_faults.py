@@ -11,7 +11,6 @@ from formation_mpc.formations import LLModel, LPsiModel
 from formation_mpc.leaders import Circle
 from formation_mpc.metrics import compute_metrics
 from formation_mpc.mpc import FormationMPC, MPCSettings
-from formation_mpc.mpc.sqp import SolveResult
 from formation_mpc.robot import RobotSpec, arc_step
 from formation_mpc.sim import closed_loop
 
@@ -146,6 +145,7 @@ def test_tiny_separation_never_gives_nan(sep):
             u, info = ctrl.step(0.2 * k, poses, LEADER)
             assert np.all(np.isfinite(u)) and ROBOT.contains(u)
             assert np.all(np.isfinite(ctrl.guess))
+            assert np.all(np.isfinite(info.predicted_poses))
 
 
 def test_non_finite_measurement():

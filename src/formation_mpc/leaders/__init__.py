@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 from formation_mpc.leaders.base import Leader, LeaderState, LeaderTrack
-from formation_mpc.leaders.views import HeldLeader
 from formation_mpc.leaders.paths import (
     LEADER_PARAMETERS,
     Circle,
@@ -14,11 +13,12 @@ from formation_mpc.leaders.paths import (
     Waypoints,
     make_leader,
 )
+from formation_mpc.leaders.views import HeldLeader
 
 __all__ = [
-    "HeldLeader",
     "LEADER_PARAMETERS",
     "Circle",
+    "HeldLeader",
     "Leader",
     "LeaderState",
     "LeaderTrack",
