@@ -136,3 +136,17 @@ def test_example_runs_headless():
     assert proc.returncode == 0, proc.stderr
     last = proc.stdout.strip().splitlines()[-1]
     assert "|z|=0.0000" in last  # settled by t = 16 s
+
+
+def test_robustness_command(tmp_path, capsys):
+    short = tmp_path / "short.yaml"
+    text = (ROOT / "src/formation_mpc/scenarios/data/paper-fig2.yaml").read_text()
+    short.write_text(text.replace("duration: 40.0", "duration: 12.0"))
+    assert main(["robustness", str(short), "--out", str(tmp_path / "rob"), "--quiet"]) == 0
+    rows = json.loads((tmp_path / "rob" / "robustness.json").read_text())
+    assert [r["case"] for r in rows][0] == "clean"
+    assert len(rows) == 7
+    assert all(r["within_limits"] for r in rows)
+    clean, noisy = rows[0], rows[1]
+    assert noisy["last10_l"] > clean["last10_l"]  # noise shows in the steady state
+    assert "x clean" in capsys.readouterr().out

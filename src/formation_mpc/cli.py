@@ -1,6 +1,6 @@
 """The ``formation-mpc`` command.
 
-Subcommands: ``list``, ``validate``, ``run``, ``plot`` and ``paper``. Errors in a scenario
+Subcommands: ``list``, ``validate``, ``run``, ``plot``, ``robustness`` and ``paper``. Errors in a scenario
 print one line per problem (file, field, what is wrong) and exit with status 2; a run that
 fails midway still writes what it computed and exits with status 1.
 """
@@ -133,6 +133,23 @@ def _cmd_paper(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def _cmd_robustness(args: argparse.Namespace) -> int:
+    from formation_mpc.robustness import robustness_table
+
+    sc = _load(args.scenario)
+    out = Path(args.out) if args.out else Path("results") / sc.name / "robustness"
+    path = robustness_table(
+        sc,
+        out,
+        seed=args.seed,
+        controller=args.controller,
+        echo=(lambda s: None) if args.quiet else print,
+    )
+    print(path.read_text())
+    print(f"wrote {path}")
+    return EXIT_OK
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of ``formation-mpc``."""
     p = argparse.ArgumentParser(
@@ -168,6 +185,14 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("results_dir", metavar="RESULTS_DIR")
     s.add_argument("--out", help="PNG path (default RESULTS_DIR/figure.png)")
     s.set_defaults(func=_cmd_plot)
+
+    s = sub.add_parser("robustness", help="formation error under noise, delay and leader loss")
+    s.add_argument("scenario", metavar="SCENARIO", help="a registered name or a YAML path")
+    s.add_argument("--out", help="output folder (default results/<name>/robustness)")
+    s.add_argument("--seed", type=int, default=0, help="seed of the disturbances (default 0)")
+    s.add_argument("--controller", default="mpc", choices=["mpc", "fl"])
+    s.add_argument("--quiet", action="store_true", help="no progress lines")
+    s.set_defaults(func=_cmd_robustness)
 
     s = sub.add_parser("paper", help="reproduce every simulation of the paper (figures 2-9)")
     s.add_argument("--out", default="results/paper", help="output folder (default results/paper)")
