@@ -144,7 +144,7 @@ def test_robustness_command(tmp_path, capsys):
     short.write_text(text.replace("duration: 40.0", "duration: 12.0"))
     assert main(["robustness", str(short), "--out", str(tmp_path / "rob"), "--quiet"]) == 0
     rows = json.loads((tmp_path / "rob" / "robustness.json").read_text())
-    assert [r["case"] for r in rows][0] == "clean"
+    assert rows[0]["case"] == "clean"
     assert len(rows) == 7
     assert all(r["within_limits"] for r in rows)
     clean, noisy = rows[0], rows[1]

@@ -1,6 +1,7 @@
 """The ``formation-mpc`` command.
 
-Subcommands: ``list``, ``validate``, ``run``, ``plot``, ``robustness`` and ``paper``. Errors in a scenario
+Subcommands: ``list``, ``validate``, ``run``, ``plot``, ``robustness`` and
+``paper``. Errors in a scenario
 print one line per problem (file, field, what is wrong) and exit with status 2; a run that
 fails midway still writes what it computed and exits with status 1.
 """
