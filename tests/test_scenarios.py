@@ -31,7 +31,11 @@ from formation_mpc.scenarios import (
     registered_names,
     scenario_from_dict,
 )
-from formation_mpc.scenarios.schema import LEADER_MODELS
+from formation_mpc.scenarios.schema import (
+    LEADER_MODELS,
+    MIN_START_SEPARATION,
+    DisturbancesConfig,
+)
 
 PI = math.pi
 BAD_DIR = Path(__file__).parent / "bad_scenarios"
@@ -468,6 +472,35 @@ def test_bad_scenario_is_refused(path: Path) -> None:
         ("unknown-leader-path", "choose one of circle"),
         ("yaml-syntax-error", "flow mapping started on line 7"),
         ("yaml-duplicate-key", "duplicate key 'duration'"),
+        ("unknown-leader-key", "did you mean 'radius'? allowed: center, radius, rate, phase"),
+        ("v-max-not-positive", "must be > 0 m/s, got 0"),
+        ("d-not-positive", "must be > 0 m, got 0"),
+        ("w-max-not-positive", "must be > 0 rad/s, got -1.5708"),
+        ("max-solve-time-negative", "must be > 0 s, got -1"),
+        ("max-solve-time-infinite", "finite"),
+        ("leader-stands-still", "the paper's terminal region assumes v_i > 0 (lower bounded)"),
+        ("leader-stands-still", "allowed: speed > 1e-06 m/s for t in [0, 42] s"),
+        ("leader-speed-not-finite", "leader speed is not a finite number"),
+        ("ll-pattern-impossible", "allowed: 0 < l_jk <= 1.1 m"),
+        ("ll-pattern-degenerate", "G_jk is singular at this pattern"),
+        ("ll-pattern-degenerate", "move l_jk away from 0.3 and 0.9 m"),
+        ("follower-at-leader", "starts 0.0000 m from the leader's position (0.8, 0) at t = 0"),
+        ("followers-on-top", "k's hand point starts 0.0000 m from j's hand point"),
+        ("followers-on-top", "robots must start apart (> 0.001 m"),
+        ("follower-hand-on-other-centre", "k's hand point starts 0.0000 m from j's centre"),
+        ("disturbances-unknown-key", "unknown key 'sed'; did you mean 'seed'? allowed: seed,"),
+        ("disturbances-negative-pose-noise", "must be >= 0 rad (a standard deviation), got -0.02"),
+        ("disturbances-negative-actuator-noise", "must be >= 0 m/s (a standard deviation)"),
+        ("disturbances-leader-loss-one", "must be a probability in [0, 1)"),
+        (
+            "disturbances-delay-fraction",
+            "whole number of control steps >= 0 (0 = no delay), got 1.5",
+        ),
+        ("disturbances-delay-longer-than-run", "allowed: 0 <= input_delay < 200"),
+        ("disturbances-unknown-preview", "'sometimes' (choose one of exact, hold)"),
+        ("disturbances-negative-seed", "must be a whole number >= 0, got -1"),
+        ("disturbances-noise-wrong-length", "2 standard deviations [position, heading] (m, rad)"),
+        ("run-too-long", "at most 1000000"),
     ],
 )
 def test_bad_scenario_messages(file: str, fragment: str) -> None:
@@ -522,10 +555,347 @@ def test_non_text_keys_are_refused() -> None:
     assert "robot.3" in _problem_fields(info.value)
 
 
+# --------------------------------------------------------------- the leader keeps moving
+def _csv_scenario(folder: Path, rows: list[tuple[float, float, float]], **changes: Any) -> Path:
+    """A copy of ISSUE_YAML with a recorded leader through ``rows`` (t, x, y)."""
+    (folder / "rec.csv").write_text(
+        "t,x,y\n" + "".join(f"{t!r},{x!r},{y!r}\n" for t, x, y in rows), encoding="utf-8"
+    )
+    doc = yaml.safe_load(ISSUE_YAML)
+    doc["leader"] = {"path": "csv", "file": "rec.csv"}
+    doc["followers"][0]["pose"] = [-1.0, 0.5, 0.0]
+    for key, value in changes.items():
+        section, _, name = key.partition("__")
+        if name:
+            doc[section][name] = value
+        else:
+            doc[section] = value
+    file = folder / "s.yaml"
+    file.write_text(yaml.safe_dump(doc), encoding="utf-8")
+    return file
+
+
+def _moving_then_still(
+    t_stop: float, t_go: float, t_end: int = 60
+) -> list[tuple[float, float, float]]:
+    """Along x at 0.2 m/s, standing still on [t_stop, t_go] (1 s samples)."""
+    rows = []
+    for t in range(t_end + 1):
+        x = 0.2 * (min(t, t_stop) + max(t - t_go, 0))
+        rows.append((float(t), x, 0.3 * x))
+    return rows
+
+
+@needs_paths
+def test_recorded_leader_that_stands_still_is_refused(tmp_path: Path) -> None:
+    file = _csv_scenario(tmp_path, _moving_then_still(12, 20))
+    with pytest.raises(ScenarioError) as info:
+        load_scenario(file)
+    assert _problem_fields(info.value) == ["leader"]
+    (message,) = [m for _, m in info.value.problems]
+    assert message.startswith("leader speed drops to ")
+    when = float(message.split(" at t = ")[1].split(" s")[0])
+    assert 11.5 <= when <= 20.5  # where the recording stands still (or its spline rings)
+    assert "the paper's terminal region assumes v_i > 0 (lower bounded)" in message
+    assert "allowed: speed > 1e-06 m/s for t in [0, 42] s" in message
+    assert str(tmp_path / "rec.csv") in message
+
+
+@needs_paths
+def test_leader_speed_is_checked_one_horizon_past_the_end(tmp_path: Path) -> None:
+    rows = _moving_then_still(41, 1000, t_end=60)  # stops at t = 41 s for good
+    with pytest.raises(ScenarioError) as info:
+        load_scenario(_csv_scenario(tmp_path, rows))  # 40 s run + 2 s horizon reaches it
+    assert _problem_fields(info.value) == ["leader"]
+    assert load_scenario(_csv_scenario(tmp_path, rows, duration=37.0)).duration == 37.0
+    with pytest.raises(ScenarioError):
+        load_scenario(_csv_scenario(tmp_path, rows, duration=37.0, mpc__horizon=5.0))
+
+
+@needs_paths
+def test_recorded_leader_that_keeps_moving_is_accepted(tmp_path: Path) -> None:
+    rows = [(float(t), 0.3 * t, 0.5 * math.sin(0.2 * t)) for t in range(61)]
+    s = load_scenario(_csv_scenario(tmp_path, rows))
+    assert s.leader.path == "csv"
+    # a recording standing still from its first sample is refused at t = 0
+    with pytest.raises(ScenarioError) as info:
+        load_scenario(_csv_scenario(tmp_path, [(float(t), 1.0, 2.0) for t in range(10)]))
+    assert "at t = 0 s" in info.value.problems[0][1]
+
+
+@needs_paths
+@pytest.mark.parametrize(
+    "leader",
+    [
+        {"path": "circle", "radius": 2e-3, "rate": 1e-3},
+        {"path": "line", "heading": 1.0, "speed": 2e-6},
+        {"path": "lemniscate", "size": 2.0, "rate": -0.3, "phase": "pi/2"},
+        {"path": "sinusoid", "x0": 0, "speed": 1e-5, "amplitude": 3, "wavenumber": 5},
+        {"path": "waypoints", "points": [[0, 0], [1, 0], [1, 1], [0, 1]], "speed": 1e-4},
+        {"path": "waypoints", "points": [[0, 0], [1, 0], [0, 1]], "speed": 0.3, "closed": True},
+    ],
+)
+def test_analytic_leaders_never_stop(leader: dict[str, Any]) -> None:
+    doc = yaml.safe_load(ISSUE_YAML)
+    doc["leader"] = leader
+    doc["followers"][0]["pose"] = [5.0, 5.0, 0.0]
+    assert scenario_from_dict(doc).leader.path == leader["path"]
+
+
+# --------------------------------------------------------------------------- l-l geometry
+def _ll(l_ij: float, psi_ij: float, l_ik: float, l_jk: float, d: float = 0.1) -> Scenario:
+    return load_scenario("paper-fig7").replace(
+        {
+            "robot.d": d,
+            "formation": {"l_ij": l_ij, "psi_ij": psi_ij, "l_ik": l_ik, "l_jk": l_jk},
+        }
+    )
+
+
+def _brute_force_possible(
+    l_ij: float, psi_ij: float, l_ik: float, l_jk: float, d: float, tol: float = 1e-6
+) -> bool:
+    """Some heading of j puts a point l_ik from the leader and l_jk from j's centre."""
+    theta = np.linspace(-PI, PI, 20001)
+    hand = l_ij * np.array([math.cos(psi_ij), math.sin(psi_ij)])
+    gap = np.hypot(hand[0] - d * np.cos(theta), hand[1] - d * np.sin(theta))
+    return bool(np.any((abs(l_ik - l_jk) <= gap + tol) & (gap <= l_ik + l_jk + tol)))
+
+
+@pytest.mark.parametrize(
+    ("pattern", "allowed"),
+    [
+        ((0.5, 3 * PI / 4, 0.5, 1.5), "allowed: 0 < l_jk <= 1.1 m"),
+        ((0.5, 3 * PI / 4, 0.9, 0.05), "allowed: 0.3 <= l_jk <= 1.5 m"),
+        ((0.5, PI, 0.05, 0.3), "allowed: 0.35 <= l_jk <= 0.65 m"),
+        ((0.02, PI, 0.01, 0.05), "allowed: 0.07 <= l_jk <= 0.13 m"),  # l_ij < d
+    ],
+)
+def test_impossible_ll_pattern_is_refused(pattern: tuple[float, ...], allowed: str) -> None:
+    with pytest.raises(ScenarioError) as info:
+        _ll(*pattern)
+    assert _problem_fields(info.value) == ["formation.l_jk"]
+    assert allowed in str(info.value)
+    assert not _brute_force_possible(*pattern, 0.1)
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    st.floats(0.01, 2.0),
+    st.floats(-PI, PI),
+    st.floats(0.01, 2.0),
+    st.floats(0.01, 4.0),
+    st.floats(0.01, 0.5),
+)
+def test_ll_feasibility_matches_brute_force(
+    l_ij: float, psi_ij: float, l_ik: float, l_jk: float, d: float
+) -> None:
+    try:
+        _ll(l_ij, psi_ij, l_ik, l_jk, d)
+    except ScenarioError as exc:
+        fields = _problem_fields(exc)
+        if "formation.l_jk" in fields:  # impossible: not even the grid finds a placement
+            assert not _brute_force_possible(l_ij, psi_ij, l_ik, l_jk, d, tol=0.0)
+            return
+        # refused for another reason (degenerate, or fig. 7's poses meet the leader)
+        assert set(fields) <= {"formation", "followers[0].pose", "followers[1].pose"}, fields
+    assert _brute_force_possible(l_ij, psi_ij, l_ik, l_jk, d)
+
+
+@pytest.mark.parametrize(
+    "pattern",
+    [
+        (0.5, PI, 0.3, 0.3),  # k between the leader and j, tangent circles
+        (0.5, PI, 0.3, 0.9),  # k ahead of the leader, j behind: tangent circles
+        (0.5, PI, 1.0, 0.4),  # k behind j
+        (0.5, PI / 2, 0.2, math.hypot(-0.1, 0.5) - 0.2),  # j beside the leader
+        (0.1, 0.0, 0.4, 0.4),  # j's centre on the leader's centre
+    ],
+)
+def test_degenerate_ll_pattern_is_refused(pattern: tuple[float, ...]) -> None:
+    with pytest.raises(ScenarioError) as info:
+        _ll(*pattern)
+    assert _problem_fields(info.value) == ["formation"]
+    assert "G_jk is singular" in str(info.value)
+
+
+@pytest.mark.parametrize(
+    "pattern",
+    [
+        (0.5, PI, 0.3, 0.31),
+        (0.5, PI, 0.3, 0.89),
+        (0.5, 3 * PI / 4, 0.5, 0.5 * math.sqrt(2)),  # the paper's
+        (0.5, PI, 0.3, 0.2),  # possible with turned headings, no straight steady state
+    ],
+)
+def test_regular_ll_pattern_is_accepted(pattern: tuple[float, ...]) -> None:
+    np.testing.assert_allclose(_ll(*pattern).desired, pattern)
+
+
+def test_degenerate_message_names_the_values_to_avoid() -> None:
+    with pytest.raises(ScenarioError) as info:
+        _ll(0.5, PI, 0.3, 0.9)
+    message = info.value.problems[0][1]
+    assert "collinear with the leader's centre and j's centre" in message
+    assert "move l_jk away from 0.3 and 0.9 m" in message
+
+
+# --------------------------------------------------------------------------- starting apart
+@pytest.mark.parametrize(
+    ("k_pose", "fragment"),
+    [
+        ([0.8, -0.4, PI / 2], "k's hand point starts 0.0000 m from j's hand point"),
+        ([0.8, -0.4, 0.0], "k's centre starts 0.0000 m from j's centre"),
+        ([0.8, -0.5, PI / 2], "k's hand point starts 0.0000 m from j's centre"),
+        ([0.8, -0.2, -PI / 2], "k's hand point starts 0.0000 m from j's hand point"),
+        ([0.8, -0.3, PI], "k's centre starts 0.0000 m from j's hand point"),
+        ([0.8 + 4e-4, -0.3, PI], "k's centre starts 0.0004 m from j's hand point"),
+    ],
+)
+def test_followers_starting_on_each_other_are_refused(k_pose: list[float], fragment: str) -> None:
+    with pytest.raises(ScenarioError) as info:
+        load_scenario("paper-fig7").replace({"followers[1].pose": k_pose})
+    assert _problem_fields(info.value) == ["followers[1].pose"]
+    assert fragment in str(info.value)
+    assert "robots must start apart (> 0.001 m" in str(info.value)
+
+
+@pytest.mark.parametrize(("index", "role"), [(0, "j"), (1, "k")])
+def test_hand_point_on_the_leader_is_refused(index: int, role: str) -> None:
+    # the circle leader starts at (0.8, 0); a hand point there makes l_i<role> = 0
+    with pytest.raises(ScenarioError) as info:
+        load_scenario("paper-fig7").replace({f"followers[{index}].pose": [0.8, -0.1, PI / 2]})
+    assert _problem_fields(info.value) == [f"followers[{index}].pose"]
+    assert f"the separation l_i{role} would be 0" in str(info.value)
+
+
+def test_followers_just_apart_are_accepted() -> None:
+    s = load_scenario("paper-fig7")
+    gap = 2 * MIN_START_SEPARATION
+    t = s.replace({"followers[1].pose": [0.8 + gap, -0.4, PI / 2]})
+    assert t.initial_poses[1, 0] == 0.8 + gap
+    u = s.replace({"followers[0].pose": [0.8 - gap, -0.1, PI / 2]})  # near the leader
+    assert u.initial_poses[0, 0] == 0.8 - gap
+
+
+# --------------------------------------------------------------------------- disturbances
+def test_disturbances_default_to_none() -> None:
+    s = load_scenario_text(ISSUE_YAML)
+    assert s.disturbances == DisturbancesConfig()
+    dist = s.disturbances
+    assert (dist.seed, dist.pose_noise, dist.actuator_noise) == (0, (0.0, 0.0), (0.0, 0.0))
+    assert (dist.input_delay, dist.leader_preview, dist.leader_loss) == (0, "exact", 0.0)
+    assert type(dist.seed) is int and type(dist.input_delay) is int
+    assert not dist.active
+    assert "disturbances" not in s.to_dict()
+    for empty in ("disturbances:\n", "disturbances: {}\n", "disturbances: {seed: 0}\n"):
+        assert load_scenario_text(ISSUE_YAML + empty) == s
+
+
+def test_disturbances_are_read_and_round_trip() -> None:
+    text = ISSUE_YAML + (
+        "disturbances:\n"
+        "  seed: 12345678901234567890123\n"
+        "  pose_noise: [0.01, pi/180]\n"
+        "  actuator_noise: [0.02, '0.05']\n"
+        "  input_delay: 2\n"
+        "  leader_preview: hold\n"
+        "  leader_loss: 0.25\n"
+    )
+    s = load_scenario_text(text)
+    dist = s.disturbances
+    assert dist.seed == 12345678901234567890123
+    assert dist.pose_noise == (0.01, PI / 180)
+    assert dist.actuator_noise == (0.02, 0.05)
+    assert (dist.input_delay, dist.leader_preview, dist.leader_loss) == (2, "hold", 0.25)
+    assert dist.active
+    out = s.to_dict()["disturbances"]
+    assert out == {
+        "seed": 12345678901234567890123,
+        "pose_noise": [0.01, PI / 180],
+        "actuator_noise": [0.02, 0.05],
+        "input_delay": 2,
+        "leader_preview": "hold",
+        "leader_loss": 0.25,
+    }
+    assert load_scenario_text(s.to_yaml()) == s
+    # the seed alone does not make a run disturbed, but is kept
+    t = s.replace(disturbances=None).replace(disturbances__seed=7)
+    assert t.disturbances.seed == 7 and not t.disturbances.active
+    assert load_scenario_text(t.to_yaml()) == t
+    assert t.replace(disturbances__seed=0) == s.replace(disturbances=None)
+    with pytest.raises(ValidationError):
+        dist.seed = 1  # type: ignore[misc]
+
+
+@pytest.mark.parametrize(
+    ("changes", "field"),
+    [
+        ({"sed": 3}, "disturbances.sed"),
+        ({"seed": -1}, "disturbances.seed"),
+        ({"seed": 1.5}, "disturbances.seed"),
+        ({"seed": True}, "disturbances.seed"),
+        ({"seed": "1e20"}, "disturbances.seed"),
+        ({"pose_noise": [-0.1, 0]}, "disturbances.pose_noise[0]"),
+        ({"pose_noise": 0.1}, "disturbances.pose_noise"),
+        ({"pose_noise": [0.1]}, "disturbances.pose_noise"),
+        ({"pose_noise": [0.1, "nan"]}, "disturbances.pose_noise[1]"),
+        ({"actuator_noise": [0, -1e-9]}, "disturbances.actuator_noise[1]"),
+        ({"actuator_noise": [0, 0, 0]}, "disturbances.actuator_noise"),
+        ({"input_delay": 1.5}, "disturbances.input_delay"),
+        ({"input_delay": -1}, "disturbances.input_delay"),
+        ({"input_delay": 200}, "disturbances.input_delay"),
+        ({"leader_preview": "sometimes"}, "disturbances.leader_preview"),
+        ({"leader_preview": None}, "disturbances.leader_preview"),
+        ({"leader_loss": 1}, "disturbances.leader_loss"),
+        ({"leader_loss": -0.1}, "disturbances.leader_loss"),
+        ({"leader_loss": "1/0"}, "disturbances.leader_loss"),
+    ],
+)
+def test_bad_disturbances_are_refused(changes: dict[str, Any], field: str) -> None:
+    doc = yaml.safe_load(ISSUE_YAML)
+    doc["disturbances"] = changes
+    with pytest.raises(ScenarioError) as info:
+        scenario_from_dict(doc)
+    assert _problem_fields(info.value) == [field]
+
+
+def test_disturbances_extremes_are_accepted() -> None:
+    doc = yaml.safe_load(ISSUE_YAML)
+    doc["disturbances"] = {"input_delay": "199", "leader_loss": 0.999, "seed": "2**40"}
+    dist = scenario_from_dict(doc).disturbances
+    assert (dist.input_delay, dist.leader_loss, dist.seed) == (199, 0.999, 2**40)
+
+
+def test_disturbances_not_a_mapping() -> None:
+    doc = yaml.safe_load(ISSUE_YAML)
+    doc["disturbances"] = "none"
+    with pytest.raises(ScenarioError) as info:
+        scenario_from_dict(doc)
+    assert _problem_fields(info.value) == ["disturbances"]
+
+
+@pytest.mark.parametrize("value", [".inf", "0", "-0.5", "1e400"])
+def test_max_solve_time_must_be_positive_and_finite(value: str) -> None:
+    with pytest.raises(ScenarioError) as info:
+        load_scenario_text(ISSUE_YAML.replace("max_iterations: 5", f"max_solve_time: {value}"))
+    assert _problem_fields(info.value) == ["mpc.max_solve_time"]
+    s = load_scenario_text(ISSUE_YAML.replace("max_iterations: 5", "max_solve_time: null"))
+    assert s.mpc.max_solve_time is None
+
+
+def test_run_length_is_bounded() -> None:
+    with pytest.raises(ScenarioError) as info:
+        load_scenario("paper-fig2").replace(duration=1e9)
+    assert _problem_fields(info.value) == ["duration"]
+    assert load_scenario("paper-fig2").replace(duration=2e5).duration == 2e5
+
+
 # --------------------------------------------------------------------------- property
 _KEYS = sorted(
     {"name", "model", "path", "pose", "l_ik", "l_jk", "P", "S", "K", "closed", "points", "file"}
     | set(Scenario.model_fields)
+    | set(DisturbancesConfig.model_fields)
 )
 _ODD = [
     "pi/2",
@@ -548,6 +918,14 @@ _ODD = [
     "l-l",
     "l-psi",
     "ipopt",
+    "exact",
+    "hold",
+    0.5,
+    1,
+    1.5,
+    2**70,
+    [0.01, 0.02],
+    [0.01, -0.02],
     0,
     -1,
     1e308,
@@ -585,6 +963,18 @@ _BASE_DOCS = [
         **_raw_registered("paper-fig7"),
         "leader": {"path": "lemniscate", "size": 1.0, "rate": "-0.2"},
     },
+    {
+        **_raw_registered("paper-fig8"),
+        "disturbances": {
+            "seed": 3,
+            "pose_noise": [0.01, "pi/180"],
+            "actuator_noise": [0.02, 0.05],
+            "input_delay": 1,
+            "leader_preview": "hold",
+            "leader_loss": 0.1,
+        },
+    },
+    {**_raw_registered("paper-fig6"), "disturbances": {"input_delay": 2}},
 ]
 
 

@@ -19,22 +19,26 @@ from formation_mpc.scenarios.registry import (
 )
 from formation_mpc.scenarios.schema import (
     LEADER_PATHS,
+    LEADER_PREVIEWS,
     MODEL_NAMES,
     N_FOLLOWERS,
     N_STATES,
     SOLVERS,
     STATE_NAMES,
+    DisturbancesConfig,
     Scenario,
     validate_scenario,
 )
 
 __all__ = [
     "LEADER_PATHS",
+    "LEADER_PREVIEWS",
     "MODEL_NAMES",
     "N_FOLLOWERS",
     "N_STATES",
     "SOLVERS",
     "STATE_NAMES",
+    "DisturbancesConfig",
     "Scenario",
     "list_scenarios",
     "load_scenario",

@@ -13,23 +13,43 @@ A scenario file is a YAML mapping::
     formation: {l_ij: 0.5, psi_ij: pi}          # l-l adds l_ik and l_jk
     mpc: {horizon: 2.0, step: 0.2, max_iterations: 5, P: [0.5, 0.5], S: [1, 1],
           K: [0.8, 0.8], terminal_region: true}
+    disturbances:           # optional; every key optional, defaults: no disturbance
+      seed: 0               # random generator seed (numpy default_rng), int >= 0
+      pose_noise: [0, 0]    # measurement noise std: position (m, each axis), heading (rad)
+      actuator_noise: [0, 0]  # executed-speed noise std: v (m/s), w (rad/s)
+      input_delay: 0        # whole control steps between a command and its execution
+      leader_preview: exact # exact | hold (the leader's current v, w held over the horizon)
+      leader_loss: 0.0      # probability in [0, 1) that the leader's message is lost
 
 Every number may be written as an expression (``pi/2``, ``0.5*sqrt(2)``; see
 :func:`~formation_mpc.scenarios.expr.parse_number`). Validation collects every problem it
 finds and raises one :class:`~formation_mpc.errors.ScenarioError` whose ``problems`` name each
 field by its dotted path (``robot.v_max``, ``followers[1].pose``, ``mpc.P``); an unknown key
-is answered with the closest valid one.
+is answered with the closest valid one and the list of allowed keys.
 
-To add a section or key later (disturbances, say), add a field with a default to
-:class:`Scenario` or to its section model; old files keep loading, and the error messages,
-suggestions and :meth:`Scenario.to_dict` pick the new field up by themselves.
+Beyond each field's type and range, the whole scenario is checked before anything runs:
+
+- the leader keeps moving (speed > :data:`MIN_LEADER_SPEED`) over ``[0, duration + horizon]``
+  (the controller previews one horizon past the end), which a recorded path may not;
+- an l-l pattern is geometrically possible, and ``G`` is not singular at its steady state
+  (every robot heading as the leader);
+- no two followers (hand points or centres), and no follower's hand point and the leader,
+  start within :data:`MIN_START_SEPARATION` of each other;
+- ``disturbances.input_delay`` is shorter than the run, and the run has at most
+  :data:`MAX_RUN_STEPS` control steps.
+
+To add a section or key later, add a field with a default to :class:`Scenario` or to its
+section model; old files keep loading, and the error messages, suggestions and
+:meth:`Scenario.to_dict` pick the new field up by themselves.
 """
 
 from __future__ import annotations
 
 import difflib
+import functools
 import math
 import re
+import sys
 from collections.abc import Callable, Mapping
 from pathlib import Path
 from types import MappingProxyType
@@ -65,13 +85,19 @@ __all__ = [
     "FOLLOWER_ROLES",
     "LEADER_MODELS",
     "LEADER_PATHS",
+    "LEADER_PREVIEWS",
+    "MAX_RUN_STEPS",
+    "MIN_LEADER_SPEED",
+    "MIN_START_SEPARATION",
     "MODEL_NAMES",
     "N_FOLLOWERS",
     "N_STATES",
+    "SINGULARITY_TOLERANCE",
     "SOLVERS",
     "STATE_NAMES",
     "CircleLeader",
     "CsvLeader",
+    "DisturbancesConfig",
     "FollowerConfig",
     "FormationConfig",
     "LemniscateLeader",
@@ -141,27 +167,45 @@ def _problems(problems: list[tuple[str, str]]) -> PydanticCustomError:
 
 
 def _suggest(word: str, choices: tuple[str, ...] | list[str]) -> str:
-    """``"; did you mean 'x'?"`` for the closest choice, else the list of valid choices."""
+    """``"; did you mean 'x'? allowed: ..."`` (the hint only if a choice is close)."""
     close = difflib.get_close_matches(word, list(choices), n=1, cutoff=0.6)
-    if close:
-        return f"; did you mean {close[0]!r}?"
-    return f"; valid keys: {', '.join(choices)}"
+    hint = f"; did you mean {close[0]!r}?" if close else ";"
+    return f"{hint} allowed: {', '.join(choices)}"
 
 
 def _number(value: object) -> float:
     return parse_number(value)
 
 
-def _positive(value: float) -> float:
-    if not value > 0:
-        raise ValueError(f"must be > 0, got {_fmt(value)}")
-    return value
+def _unit(unit: str) -> str:
+    return f" {unit}" if unit else ""
 
 
-def _non_negative(value: float) -> float:
-    if not value >= 0:
-        raise ValueError(f"must be >= 0, got {_fmt(value)}")
-    return value
+def _positive_in(unit: str = "") -> Callable[[float], float]:
+    """An after-validator refusing values <= 0, naming the unit in its message."""
+
+    def check(value: float) -> float:
+        if not value > 0:
+            raise ValueError(f"must be > 0{_unit(unit)}, got {_fmt(value)}")
+        return value
+
+    return check
+
+
+def _non_negative_in(unit: str = "", what: str = "") -> Callable[[float], float]:
+    """An after-validator refusing values < 0, naming the unit (and what it is)."""
+    note = f" ({what})" if what else ""
+
+    def check(value: float) -> float:
+        if not value >= 0:
+            raise ValueError(f"must be >= 0{_unit(unit)}{note}, got {_fmt(value)}")
+        return value
+
+    return check
+
+
+_positive = _positive_in()
+_non_negative = _non_negative_in()
 
 
 def _non_zero(value: float) -> float:
@@ -213,6 +257,15 @@ Number = Annotated[float, BeforeValidator(_number)]
 PositiveNumber = Annotated[float, BeforeValidator(_number), AfterValidator(_positive)]
 #: A finite number >= 0.
 NonNegativeNumber = Annotated[float, BeforeValidator(_number), AfterValidator(_non_negative)]
+#: Finite numbers > 0 in a unit the error message names.
+Metres = Annotated[float, BeforeValidator(_number), AfterValidator(_positive_in("m"))]
+Seconds = Annotated[float, BeforeValidator(_number), AfterValidator(_positive_in("s"))]
+MetresPerSecond = Annotated[float, BeforeValidator(_number), AfterValidator(_positive_in("m/s"))]
+RadiansPerSecond = Annotated[float, BeforeValidator(_number), AfterValidator(_positive_in("rad/s"))]
+#: A finite speed >= 0 (m/s).
+NonNegativeSpeed = Annotated[
+    float, BeforeValidator(_number), AfterValidator(_non_negative_in("m/s"))
+]
 #: A finite number other than 0.
 NonZeroNumber = Annotated[float, BeforeValidator(_number), AfterValidator(_non_zero)]
 #: A whole number >= 1.
@@ -264,16 +317,22 @@ class RobotConfig(_Section):
         v_min: Smallest forward speed (m/s), ``0 <= v_min < v_max``; default 0.
     """
 
-    d: PositiveNumber
-    v_max: PositiveNumber
-    w_max: PositiveNumber
-    v_min: NonNegativeNumber = 0.0
+    d: Metres
+    v_max: MetresPerSecond
+    w_max: RadiansPerSecond
+    v_min: NonNegativeSpeed = 0.0
 
     @model_validator(mode="after")
     def _speed_range(self) -> RobotConfig:
         if not self.v_min < self.v_max:
             raise _problems(
-                [("v_min", f"must be below v_max = {_fmt(self.v_max)}, got {_fmt(self.v_min)}")]
+                [
+                    (
+                        "v_min",
+                        f"must be below v_max = {_fmt(self.v_max)} m/s "
+                        f"(allowed: 0 <= v_min < v_max), got {_fmt(self.v_min)}",
+                    )
+                ]
             )
         return self
 
@@ -291,7 +350,7 @@ class CircleLeader(_Section):
 
     path: Literal["circle"]
     center: Point = (0.0, 0.0)
-    radius: PositiveNumber
+    radius: Metres
     rate: NonZeroNumber
     phase: Number = 0.0
 
@@ -312,7 +371,7 @@ class SinusoidLeader(_Section):
 
     path: Literal["sinusoid"]
     x0: Number
-    speed: PositiveNumber
+    speed: MetresPerSecond
     amplitude: Number
     wavenumber: Number
     y0: Number = 0.0
@@ -331,7 +390,7 @@ class LineLeader(_Section):
     path: Literal["line"]
     start: Point = (0.0, 0.0)
     heading: Number
-    speed: PositiveNumber
+    speed: MetresPerSecond
 
 
 class LemniscateLeader(_Section):
@@ -347,7 +406,7 @@ class LemniscateLeader(_Section):
 
     path: Literal["lemniscate"]
     center: Point = (0.0, 0.0)
-    size: PositiveNumber
+    size: Metres
     rate: NonZeroNumber
     phase: Number = 0.0
 
@@ -364,7 +423,7 @@ class WaypointsLeader(_Section):
 
     path: Literal["waypoints"]
     points: Annotated[tuple[Point, ...], BeforeValidator(_sequence)]
-    speed: PositiveNumber
+    speed: MetresPerSecond
     closed: StrictBool = False
 
     @model_validator(mode="after")
@@ -451,10 +510,10 @@ class FormationConfig(_Section):
         l_jk: (l-l only) ``j``'s centre to ``k``'s hand point (m), > 0.
     """
 
-    l_ij: PositiveNumber
+    l_ij: Metres
     psi_ij: Number
-    l_ik: PositiveNumber | None = None
-    l_jk: PositiveNumber | None = None
+    l_ik: Metres | None = None
+    l_jk: Metres | None = None
 
     @field_validator("l_ik", "l_jk", mode="before")
     @classmethod
@@ -479,14 +538,14 @@ class MpcConfig(_Section):
         solver: ``"sqp"`` (default) or ``"ipopt"``.
     """
 
-    horizon: PositiveNumber
-    step: PositiveNumber
+    horizon: Seconds
+    step: Seconds
     max_iterations: PositiveCount = 5
     P: Weights
     S: Weights
     K: Weights
     terminal_region: StrictBool = True
-    max_solve_time: PositiveNumber | None = None
+    max_solve_time: Seconds | None = None
     solver: Literal["sqp", "ipopt"] = "sqp"
 
     @model_validator(mode="after")
@@ -515,6 +574,124 @@ class MpcConfig(_Section):
         return round(self.horizon / self.step)
 
 
+def _seed(value: object) -> int:
+    """A random generator's seed: a whole number >= 0 (plain integers of any size)."""
+    if isinstance(value, bool):
+        raise ValueError(f"must be a whole number >= 0, got {_describe(value)}")
+    if isinstance(value, int | np.integer):
+        seed = int(value)
+    else:
+        number = parse_number(value)
+        if number != math.floor(number):
+            raise ValueError(f"must be a whole number >= 0, got {_fmt(number)}")
+        if abs(number) > 2**53:
+            raise ValueError(
+                f"{_fmt(number)} is too large to be exact as a number; "
+                "write a large seed as a plain integer"
+            )
+        seed = int(number)
+    if seed < 0:
+        raise ValueError(f"must be a whole number >= 0, got {seed}")
+    return seed
+
+
+def _delay(value: object) -> int:
+    number = parse_number(value)
+    if number != math.floor(number) or number < 0:
+        raise ValueError(
+            f"must be a whole number of control steps >= 0 (0 = no delay), got {_fmt(number)}"
+        )
+    return int(number)
+
+
+def _probability_below_one(value: float) -> float:
+    if not 0 <= value < 1:
+        raise ValueError(
+            f"must be a probability in [0, 1) (1 would lose every message), got {_fmt(value)}"
+        )
+    return value
+
+
+def _std_pair(units: tuple[str, str], labels: str) -> Callable[[object], object]:
+    """A before-validator: a list of two numbers (the item types check each one)."""
+
+    def check(value: object) -> object:
+        _sequence(value)
+        assert isinstance(value, list | tuple)
+        if len(value) != 2:
+            raise ValueError(
+                f"must be a list of 2 standard deviations {labels} "
+                f"({units[0]}, {units[1]}), got {len(value)} value(s)"
+            )
+        return value
+
+    return check
+
+
+def _noise_std(unit: str) -> Any:
+    return Annotated[
+        float,
+        BeforeValidator(_number),
+        AfterValidator(_non_negative_in(unit, "a standard deviation")),
+    ]
+
+
+_PositionStd = _noise_std("m")
+_HeadingStd = _noise_std("rad")
+_SpeedStd = _noise_std("m/s")
+_TurnRateStd = _noise_std("rad/s")
+#: ``[position std (m, each axis), heading std (rad)]``.
+PoseNoise = Annotated[
+    tuple[_PositionStd, _HeadingStd],
+    BeforeValidator(_std_pair(("m", "rad"), "[position, heading]")),
+]
+#: ``[v std (m/s), w std (rad/s)]``.
+ActuatorNoise = Annotated[
+    tuple[_SpeedStd, _TurnRateStd],
+    BeforeValidator(_std_pair(("m/s", "rad/s"), "[v, w]")),
+]
+#: What the controller assumes about the leader over its horizon.
+LEADER_PREVIEWS: tuple[str, ...] = ("exact", "hold")
+
+
+class DisturbancesConfig(_Section):
+    """Disturbances of the closed loop (``disturbances``); by default there are none.
+
+    Attributes:
+        seed: Seed of the random generator (``numpy.random.default_rng``), an integer >= 0;
+            default 0.
+        pose_noise: Standard deviations of the measurement noise on the followers' poses:
+            ``[position (m, each axis), heading (rad)]``, each >= 0; default ``[0, 0]``.
+        actuator_noise: Standard deviations of the noise on the executed speeds:
+            ``[v (m/s), w (rad/s)]``, each >= 0; default ``[0, 0]``.
+        input_delay: Whole control steps between a command and its execution, >= 0 and
+            shorter than the run; default 0.
+        leader_preview: ``"exact"`` (default): the controller knows the leader's path over
+            its horizon; ``"hold"``: it holds the leader's current ``v, w`` over the horizon.
+        leader_loss: Probability in ``[0, 1)`` that the leader's message is lost at a control
+            step; default 0.
+    """
+
+    seed: Annotated[int, BeforeValidator(_seed)] = 0
+    pose_noise: PoseNoise = (0.0, 0.0)
+    actuator_noise: ActuatorNoise = (0.0, 0.0)
+    input_delay: Annotated[int, BeforeValidator(_delay)] = 0
+    leader_preview: Literal["exact", "hold"] = "exact"
+    leader_loss: Annotated[
+        float, BeforeValidator(_number), AfterValidator(_probability_below_one)
+    ] = 0.0
+
+    @property
+    def active(self) -> bool:
+        """Whether any disturbance differs from none (the seed alone does not count)."""
+        return self.model_copy(update={"seed": 0}) != DisturbancesConfig()
+
+
+def _none_is_empty(value: object) -> object:
+    """``disturbances:`` with nothing under it (YAML null) means no disturbances."""
+    return {} if value is None else value
+
+
 # --------------------------------------------------------------------------- scenario
 def _leader_factory() -> Callable[[dict[str, Any]], Leader] | None:
     """``leaders.paths.make_leader`` if that module exists, else ``None``."""
@@ -539,6 +716,247 @@ def _plain(value: Any) -> Any:
     return value
 
 
+# --------------------------------------------------------------------------- cross checks
+#: Closest two robots (hand points or centres) or a hand point and the leader may start (m).
+MIN_START_SEPARATION = 1e-3
+#: Slowest the leader may move (m/s); the terminal region assumes ``v_i > 0``.
+MIN_LEADER_SPEED = 1e-6
+#: Below this ``|sin(g_jk - g_ik)| / l_ij`` the l-l pattern is degenerate (``G`` singular).
+SINGULARITY_TOLERANCE = 1e-6
+#: Most control steps a run may take; more is surely a typo.
+MAX_RUN_STEPS = 1_000_000
+_SPEED_SAMPLES_PER_SECOND = 50
+_MIN_SPEED_SAMPLES = 2001
+_MAX_SPEED_SAMPLES = 20_001
+_MAX_REFINED = 16
+
+
+def _build_leader_config(leader: object) -> Leader | None:
+    """The leader of a validated leader section, or None without the leaders module."""
+    factory = _leader_factory()
+    if factory is None or not isinstance(leader, BaseModel):
+        return None
+    return factory(_plain(leader.model_dump()))
+
+
+def _speeds(leader: Leader, t: NDArray[np.float64]) -> NDArray[np.float64]:
+    with np.errstate(all="ignore"):
+        _, dp, _ = leader.derivatives(t)
+        return np.asarray(np.hypot(dp[:, 0], dp[:, 1]), dtype=float)
+
+
+def _slowest(leader: Leader, t0: float, t1: float) -> tuple[float, float, bool]:
+    """``(time, speed, finite)``: the first moment on ``[t0, t1]`` the leader (nearly) stops.
+
+    Samples at least :data:`_SPEED_SAMPLES_PER_SECOND` per second (up to
+    :data:`_MAX_SPEED_SAMPLES`), then refines, with a bounded scalar search, the slowest
+    sample and every interval where the velocity turns by 90 degrees or more (a stop between
+    two samples), so that a recorded path halting between samples is not missed. Gives the
+    first moment with speed <= :data:`MIN_LEADER_SPEED`, else the slowest one found;
+    ``finite`` is False (with the first such time) if the speed is not a finite number.
+    """
+    span = t1 - t0
+    n = int(min(_MAX_SPEED_SAMPLES, max(_MIN_SPEED_SAMPLES, _SPEED_SAMPLES_PER_SECOND * span + 1)))
+    t = np.linspace(t0, t1, n)
+    with np.errstate(all="ignore"):
+        _, dp, _ = leader.derivatives(t)
+        speed = np.hypot(dp[:, 0], dp[:, 1])
+        turned = np.flatnonzero(np.sum(dp[:-1] * dp[1:], axis=1) <= 0)
+    bad = np.flatnonzero(~np.isfinite(speed))
+    if bad.size:
+        return float(t[bad[0]]), float(speed[bad[0]]), False
+    slow = np.flatnonzero(speed <= MIN_LEADER_SPEED)
+    k_min = int(np.argmin(speed))
+    best_t, best_v = float(t[k_min]), float(speed[k_min])
+    candidates = sorted({k_min, *turned[:_MAX_REFINED].tolist()})
+    if slow.size:
+        candidates = [k for k in candidates if k < slow[0]]
+        best_t, best_v = float(t[slow[0]]), float(speed[slow[0]])
+    if not candidates:
+        return best_t, best_v, True
+    from scipy.optimize import minimize_scalar
+
+    def speed_at(x: float) -> float:
+        return float(_speeds(leader, np.array([x]))[0])
+
+    for k in candidates:
+        lo, hi = float(t[max(k - 1, 0)]), float(t[min(k + 2, n - 1)])
+        if not hi > lo:
+            continue
+        with np.errstate(all="ignore"):
+            found = minimize_scalar(
+                speed_at, bounds=(lo, hi), method="bounded", options={"xatol": 1e-10 * (1 + hi)}
+            )
+        if math.isfinite(found.fun) and found.fun <= MIN_LEADER_SPEED:
+            return float(found.x), float(found.fun), True
+        if math.isfinite(found.fun) and found.fun < best_v:
+            best_t, best_v = float(found.x), float(found.fun)
+    return best_t, best_v, True
+
+
+def _leader_speed_problem(scenario: Scenario) -> tuple[str, str] | None:
+    """``("leader", message)`` if the leader stops (or its speed is not finite) in the run."""
+    leader = _build_leader_config(scenario.leader)
+    if leader is None:
+        return None
+    t1 = min(scenario.duration + scenario.mpc.horizon, sys.float_info.max)
+    when, speed, finite = _slowest(leader, 0.0, t1)
+    window = (
+        f"for t in [0, {_fmt(t1)}] s (the {_fmt(scenario.duration)} s run plus one "
+        f"{_fmt(scenario.mpc.horizon)} s horizon of preview)"
+    )
+    if not finite:
+        return (
+            "leader",
+            f"leader speed is not a finite number at t = {when:.4g} s (got {speed}); "
+            f"allowed: a finite speed > {MIN_LEADER_SPEED:g} m/s {window}",
+        )
+    if speed <= MIN_LEADER_SPEED:
+        hint = ""
+        if isinstance(scenario.leader, CsvLeader):
+            hint = f"; the recording {scenario.leader.file} stands still near t = {when:.4g} s"
+        return (
+            "leader",
+            f"leader speed drops to {speed:.3g} m/s at t = {when:.4g} s; the paper's terminal "
+            f"region assumes v_i > 0 (lower bounded); allowed: speed > {MIN_LEADER_SPEED:g} m/s "
+            f"{window}{hint}",
+        )
+    return None
+
+
+def _distance(a: tuple[float, float], b: tuple[float, float]) -> float:
+    return math.hypot(a[0] - b[0], a[1] - b[1])
+
+
+def _start_problems(
+    followers: tuple[FollowerConfig, ...], d: float, roles: tuple[str, ...], leader: Leader | None
+) -> list[tuple[str, str]]:
+    """Followers starting on top of each other, or with a hand point on the leader."""
+    limit = MIN_START_SEPARATION
+    points = []
+    for f in followers:
+        x, y, th = f.pose
+        points.append(
+            {"hand point": (x + d * math.cos(th), y + d * math.sin(th)), "centre": (x, y)}
+        )
+    problems: list[tuple[str, str]] = []
+    for i, (fi, pi_) in enumerate(zip(followers, points, strict=True)):
+        for j in range(i):
+            fj, pj = followers[j], points[j]
+            for what_i, what_j in (
+                ("hand point", "hand point"),
+                ("centre", "centre"),
+                ("hand point", "centre"),
+                ("centre", "hand point"),
+            ):
+                gap = _distance(pi_[what_i], pj[what_j])
+                if gap < limit:
+                    problems.append(
+                        (
+                            f"[{i}].pose",
+                            f"{fi.name}'s {what_i} starts {gap:.4f} m from {fj.name}'s "
+                            f"{what_j} (followers[{j}]); robots must start apart "
+                            f"(> {limit:g} m between hand points and centres)",
+                        )
+                    )
+                    break
+    if leader is not None:
+        with np.errstate(all="ignore"):
+            start = leader.state(0.0)
+        for i, (f, pts) in enumerate(zip(followers, points, strict=True)):
+            gap = _distance(pts["hand point"], (start.x, start.y))
+            if gap < limit:
+                role = roles[i] if i < len(roles) else str(i)
+                problems.append(
+                    (
+                        f"[{i}].pose",
+                        f"{f.name}'s hand point starts {gap:.4f} m from the leader's position "
+                        f"({start.x:.4g}, {start.y:.4g}) at t = 0; the separation l_i{role} "
+                        f"would be 0 and G undefined; start it > {limit:g} m away",
+                    )
+                )
+    return problems
+
+
+@functools.lru_cache(maxsize=8)
+def _ll_model(d: float) -> FormationModel:
+    return make_model("l-l", d, np.zeros(N_STATES["l-l"]))
+
+
+def _ll_pattern_problems(formation: FormationConfig, d: float) -> list[tuple[str, str]]:
+    """Whether the l-l pattern exists, and whether ``G`` is singular at its steady state."""
+    with np.errstate(all="ignore"):
+        return _ll_pattern_checks(formation, d)
+
+
+def _ll_pattern_checks(formation: FormationConfig, d: float) -> list[tuple[str, str]]:
+    l_ij, psi_ij = formation.l_ij, formation.psi_ij
+    l_ik, l_jk = formation.l_ik, formation.l_jk
+    assert l_ik is not None and l_jk is not None
+    # j's centre = j's hand point - d (cos, sin)(j's heading): |leader - centre| takes every
+    # value in [|l_ij - d|, l_ij + d] as j's heading turns
+    near, far = abs(l_ij - d), l_ij + d
+    lo, hi = max(0.0, l_ik - far, near - l_ik), l_ik + far
+    slack = 1e-12 * (l_ij + l_ik + l_jk + d)
+    if not lo - slack <= l_jk <= hi + slack:
+        allowed = f"{_fmt(lo)} <= l_jk <= {_fmt(hi)} m" if lo > 0 else f"0 < l_jk <= {_fmt(hi)} m"
+        return [
+            (
+                "l_jk",
+                f"no placement of the robots gives l_jk = {_fmt(l_jk)} m: j's centre lies "
+                f"{_fmt(near)}..{_fmt(far)} m from the leader (l_ij = {_fmt(l_ij)} m, "
+                f"d = {_fmt(d)} m), and k's hand point, l_ik = {_fmt(l_ik)} m from the leader, "
+                f"is then {_fmt(lo)}..{_fmt(hi)} m from j's centre; allowed: {allowed}",
+            )
+        ]
+    # steady state of a formation moving straight: every robot heads as the leader (0)
+    hand_j = np.array([l_ij * math.cos(psi_ij), l_ij * math.sin(psi_ij)])
+    centre_j = hand_j - np.array([d, 0.0])
+    gap = float(np.hypot(*centre_j))
+    scale = max(l_ik, l_jk, gap)
+    collinear = f"{_fmt(abs(gap - l_ik))} and {_fmt(gap + l_ik)} m"
+    if gap <= 1e-12 * scale:
+        if abs(l_ik - l_jk) > 1e-12 * scale:
+            return []  # no steady state with shared headings; nothing to evaluate
+        return [
+            (
+                "",
+                "degenerate pattern: G_jk is singular: with every robot heading as the leader, "
+                "j's centre sits on the leader's centre, so l_ik = l_jk measure the same "
+                "distance and fix nothing of k's bearing; change psi_ij (away from 0) or l_ij "
+                f"(away from d = {_fmt(d)} m), or make l_jk differ from l_ik",
+            )
+        ]
+    along = (gap * gap + l_ik * l_ik - l_jk * l_jk) / (2 * gap)
+    h2 = l_ik * l_ik - along * along
+    if h2 < -1e-12 * scale * scale:
+        return []  # the circles do not meet with shared headings; nothing to evaluate
+    h = math.sqrt(max(h2, 0.0))
+    u = centre_j / gap
+    n = np.array([-u[1], u[0]])
+    leader = np.zeros(3)
+    desired = np.array([l_ij, psi_ij, l_ik, l_jk])
+    model = _ll_model(d)
+    values = []
+    for sign in (1.0, -1.0):
+        hand_k = along * u + sign * h * n
+        poses = [centre_j[0], centre_j[1], 0.0, hand_k[0] - d, hand_k[1], 0.0]
+        values.append(float(model.singularity_fn(leader, poses, desired)))
+    if all(abs(v) < SINGULARITY_TOLERANCE for v in values):
+        return [
+            (
+                "",
+                "degenerate pattern: G_jk is singular at this pattern: with every robot heading "
+                "as the leader (a formation moving straight), k's hand point is collinear with "
+                f"the leader's centre and j's centre (|sin(g_jk - g_ik)| / l_ij = "
+                f"{max(abs(v) for v in values):.2g} < {SINGULARITY_TOLERANCE:g}), so l_ik and "
+                f"l_jk cannot steer k sideways; move l_jk away from {collinear} "
+                f"(allowed: {_fmt(lo)} <= l_jk <= {_fmt(hi)} m, off those two values)",
+            )
+        ]
+    return []
+
+
 class Scenario(_Section):
     """A validated scenario: the model, robot, leader, followers, pattern and controller.
 
@@ -556,17 +974,21 @@ class Scenario(_Section):
         followers: The followers in model order (l-psi: ``j``; l-l: ``j`` then ``k``).
         formation: The desired pattern.
         mpc: The controller.
+        disturbances: Noise, delay and leader-message faults; by default none.
     """
 
     name: ScenarioName
     description: str = ""
     model: Literal["l-psi", "l-l"]
-    duration: PositiveNumber
+    duration: Seconds
     robot: RobotConfig
     leader: LeaderConfig
     followers: Annotated[tuple[FollowerConfig, ...], BeforeValidator(_sequence)]
     formation: FormationConfig
     mpc: MpcConfig
+    disturbances: Annotated[DisturbancesConfig, BeforeValidator(_none_is_empty)] = Field(
+        default_factory=DisturbancesConfig
+    )
 
     # ------------------------------------------------------------ cross checks
     @field_validator("leader")
@@ -619,6 +1041,13 @@ class Scenario(_Section):
                 seen[follower.name] = i
         if problems:
             raise _problems(problems)
+        robot = info.data.get("robot")
+        if isinstance(robot, RobotConfig):
+            leader = _build_leader_config(info.data.get("leader"))
+            roles = FOLLOWER_ROLES.get(model, ()) if isinstance(model, str) else ()
+            problems = _start_problems(followers, robot.d, roles, leader)
+        if problems:
+            raise _problems(problems)
         return followers
 
     @field_validator("formation")
@@ -644,6 +1073,9 @@ class Scenario(_Section):
                         f"{key} belongs to model {' / '.join(owners)}",
                     )
                 )
+        robot = info.data.get("robot")
+        if not problems and model == "l-l" and isinstance(robot, RobotConfig):
+            problems = _ll_pattern_problems(formation, robot.d)
         if problems:
             raise _problems(problems)
         return formation
@@ -690,6 +1122,53 @@ class Scenario(_Section):
         if problems:
             raise _problems(problems)
         return mpc
+
+    @field_validator("disturbances")
+    @classmethod
+    def _delay_fits(
+        cls, disturbances: DisturbancesConfig, info: ValidationInfo
+    ) -> DisturbancesConfig:
+        duration, mpc = info.data.get("duration"), info.data.get("mpc")
+        if not isinstance(mpc, MpcConfig) or not isinstance(duration, float):
+            return disturbances
+        ratio = duration / mpc.step
+        if not ratio <= MAX_RUN_STEPS:
+            return disturbances  # the run's length is refused on its own
+        steps = round(ratio)
+        if disturbances.input_delay >= max(steps, 1):
+            raise _problems(
+                [
+                    (
+                        "input_delay",
+                        f"{disturbances.input_delay} control steps "
+                        f"({_fmt(disturbances.input_delay * mpc.step)} s) is as long as the "
+                        f"whole run ({steps} steps of {_fmt(mpc.step)} s); "
+                        f"allowed: 0 <= input_delay < {max(steps, 1)}",
+                    )
+                ]
+            )
+        return disturbances
+
+    @model_validator(mode="after")
+    def _run_fits(self) -> Scenario:
+        problems: list[tuple[str, str]] = []
+        steps = self.duration / self.mpc.step
+        if steps > MAX_RUN_STEPS:
+            problems.append(
+                (
+                    "duration",
+                    f"duration / mpc.step = {_fmt(steps)} control steps; at most "
+                    f"{MAX_RUN_STEPS} (duration <= {_fmt(MAX_RUN_STEPS * self.mpc.step)} s "
+                    f"at step {_fmt(self.mpc.step)} s)",
+                )
+            )
+        else:
+            speed = _leader_speed_problem(self)
+            if speed is not None:
+                problems.append(speed)
+        if problems:
+            raise _problems(problems)
+        return self
 
     # ------------------------------------------------------------ derived views
     @property
@@ -741,11 +1220,14 @@ class Scenario(_Section):
     def to_dict(self) -> dict[str, Any]:
         """The fully resolved scenario as plain data: numbers as floats, defaults filled.
 
-        Formation keys the model does not use are left out. The result validates back into
-        an equal scenario.
+        Formation keys the model does not use are left out, and so is ``disturbances`` when
+        it is the default (none), so that undisturbed scenarios resolve as before. The result
+        validates back into an equal scenario.
         """
         doc: dict[str, Any] = _plain(self.model_dump())
         doc["formation"] = {k: v for k, v in doc["formation"].items() if v is not None}
+        if self.disturbances == DisturbancesConfig():
+            del doc["disturbances"]
         return doc
 
     def to_yaml(self) -> str:
@@ -872,6 +1354,17 @@ def _locate(loc: tuple[str | int, ...]) -> tuple[str, Any]:
     return text, parent
 
 
+def _settable_keys(parent: Any) -> tuple[str, ...]:
+    """Keys of a section, leaving out a tag already given (a leader's ``path``)."""
+    if not (isinstance(parent, type) and issubclass(parent, BaseModel)):
+        return ()
+    return tuple(
+        name
+        for name, field in parent.model_fields.items()
+        if not (get_origin(field.annotation) is Literal and len(get_args(field.annotation)) == 1)
+    )
+
+
 def _field_choices(parent: Any, name: str) -> tuple[str, ...]:
     if not (isinstance(parent, type) and issubclass(parent, BaseModel)):
         return ()
@@ -900,7 +1393,7 @@ def _convert(err: Mapping[str, Any]) -> list[tuple[str, str]]:
         return [(_join(field, sub), msg) for sub, msg in ctx.get("problems", ())]
     if kind == "extra_forbidden":
         key = str(loc[-1]) if loc else "?"
-        valid = tuple(parent.model_fields) if isinstance(parent, type) else ()
+        valid = _settable_keys(parent)
         hint = _suggest(key, valid) if valid else ""
         return [(field, f"unknown key {key!r}{hint}")]
     if kind in ("union_tag_not_found", "union_tag_invalid"):

@@ -1,0 +1,12 @@
+# expect: followers[1].pose
+# k's hand point (0.8, -0.4) starts on j's centre: l_jk = 0
+name: bad
+model: l-l
+duration: 40.0
+robot: {d: 0.1, v_max: 0.8, w_max: pi/2}
+leader: {path: circle, center: [0, 0], radius: 0.8, rate: 0.5, phase: 0}
+followers:
+  - {name: j, pose: [0.8, -0.4, pi/2]}
+  - {name: k, pose: [0.8, -0.5, pi/2]}
+formation: {l_ij: 0.5, psi_ij: 3*pi/4, l_ik: 0.5, l_jk: 0.5*sqrt(2)}
+mpc: {horizon: 2.0, step: 0.2, P: [0.5, 0.5, 0.5, 0.5], S: [1, 1, 1, 1], K: [0.8, 0.8, 0.8, 0.8]}

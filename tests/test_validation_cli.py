@@ -1,0 +1,93 @@
+"""``formation-mpc validate``: every bad scenario file is refused by field, without a traceback."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from formation_mpc.cli import main
+from formation_mpc.scenarios import registered_names
+
+BAD_DIR = Path(__file__).parent / "bad_scenarios"
+BAD_FILES = sorted(BAD_DIR.glob("*.yaml"))
+
+
+def _expected_field(path: Path) -> str:
+    first = path.read_text(encoding="utf-8").splitlines()[0]
+    assert first.startswith("# expect: "), f"{path.name} must start with '# expect: <field>'"
+    return first.removeprefix("# expect: ").strip()
+
+
+def test_there_are_bad_files() -> None:
+    assert len(BAD_FILES) >= 40
+
+
+@pytest.mark.parametrize("path", BAD_FILES, ids=[p.stem for p in BAD_FILES])
+def test_validate_refuses_bad_file(path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    expected = _expected_field(path)
+    status = main(["validate", str(path)])
+    out, err = capsys.readouterr()
+    assert status == 2, err
+    assert out == ""
+    assert "Traceback" not in err
+    assert path.name in err
+    lines = err.splitlines()
+    assert lines, "nothing on stderr"
+    prefix = f"error: {path}: "
+    assert all(line.startswith(prefix) for line in lines), err
+    # each line is "error: <file>: <field>: <message>", the message saying what is allowed
+    fields = [line.removeprefix(prefix).split(": ", 1)[0] for line in lines]
+    assert expected in fields, err
+    assert all(len(line.removeprefix(prefix).split(": ", 1)) == 2 for line in lines), err
+
+
+@pytest.mark.parametrize("path", BAD_FILES, ids=[p.stem for p in BAD_FILES])
+def test_validate_with_debug_raises(path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    with pytest.raises(Exception) as info:
+        main(["--debug", "validate", str(path)])
+    assert _expected_field(path) in str(info.value)
+    capsys.readouterr()
+
+
+@pytest.mark.parametrize("name", registered_names())
+def test_validate_accepts_registered_scenario(
+    name: str, capsys: pytest.CaptureFixture[str]
+) -> None:
+    assert main(["validate", name]) == 0
+    out, err = capsys.readouterr()
+    assert out.startswith(f"{name}: ok ({name}, model ")
+    assert err == ""
+
+
+def test_validate_accepts_all_registered_scenarios_at_once(
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    names = registered_names()
+    assert len(names) == 8
+    assert main(["validate", *names]) == 0
+    out, err = capsys.readouterr()
+    assert [line.split(":")[0] for line in out.splitlines()] == names
+    assert err == ""
+
+
+def test_validate_stops_at_the_first_bad_file(capsys: pytest.CaptureFixture[str]) -> None:
+    bad = BAD_DIR / "ll-pattern-impossible.yaml"
+    assert main(["validate", "paper-fig2", str(bad), "paper-fig3"]) == 2
+    out, err = capsys.readouterr()
+    assert out.startswith("paper-fig2: ok")
+    assert "paper-fig3" not in out
+    assert f"error: {bad}: formation.l_jk: " in err
+
+
+def test_disturbed_scenario_file_validates(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    good = (BAD_DIR / "disturbances-leader-loss-one.yaml").read_text(encoding="utf-8")
+    good = good.replace("disturbances: {leader_loss: 1}", "disturbances: {leader_loss: 0.5}")
+    file = tmp_path / "disturbed.yaml"
+    file.write_text(good, encoding="utf-8")
+    assert main(["validate", str(file)]) == 0
+    out, err = capsys.readouterr()
+    assert out.startswith(f"{file}: ok (bad, model l-psi")
+    assert err == ""
