@@ -108,7 +108,7 @@ def test_plan_leaving_the_region_is_replaced_by_the_constructed_plan():
         poses = arc_step(poses, u, 0.2)
     t = 20 * 0.2
     tr = LEADER.sample(ctrl.preview_times(t))
-    p = ctrl.problem.pack(poses, tr.poses, tr.inputs[-1])
+    p = ctrl.problem.pack(poses, tr.poses, tr.inputs)
     good = ctrl.solver.solve(ctrl._guess, p, 50)
     assert np.all(good.h <= 1e-6)
     ctrl._guess = good.u.copy()

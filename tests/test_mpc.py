@@ -19,7 +19,7 @@ def problem_at_start(name, **overrides):
     ctrl = build_controller(sc, **overrides)
     leader = sc.build_leader()
     track = leader.sample(ctrl.preview_times(0.0))
-    p = ctrl.problem.pack(sc.initial_poses, track.poses, track.inputs[-1])
+    p = ctrl.problem.pack(sc.initial_poses, track.poses, track.inputs)
     return sc, ctrl, p
 
 
@@ -117,7 +117,7 @@ def test_integrated_stage_cost_matches_fine_quadrature(rng):
 
 
 def test_first_guess_is_zero_and_warm_start_is_eq13():
-    sc, ctrl, _ = problem_at_start("paper-fig2")
+    sc, ctrl, _ = problem_at_start("paper-fig2", warm_start="paper")
     leader = sc.build_leader()
     assert np.all(ctrl.guess == 0.0)
     received = []
@@ -161,7 +161,7 @@ def test_terminal_region_constraint_is_active_exactly_when_enabled():
         ctrl = FormationMPC(model, robot, MPCSettings(terminal_region=enabled))
         assert ctrl.problem.n_h == (3 if enabled else 0)
         tr = leader.sample(ctrl.preview_times(0.0))
-        p = ctrl.problem.pack(poses, tr.poses, tr.inputs[-1])
+        p = ctrl.problem.pack(poses, tr.poses, tr.inputs)
         res = GaussNewtonSQP(ctrl.problem, tol=1e-12).solve(np.zeros(ctrl.problem.n_u), p, 300)
         h = FormationMPC(model, robot, MPCSettings(terminal_region=True)).problem.region_values(
             res.u, p
@@ -211,3 +211,30 @@ def test_uncompiled_problem_gives_the_same_plan():
     b = GaussNewtonSQP(plain).solve(np.zeros(plain.n_u), p, 5)
     assert a.iterations == b.iterations
     assert np.allclose(a.u, b.u, rtol=0, atol=1e-9)
+
+
+def test_best_warm_start_escapes_the_trap_of_the_eq13_plan():
+    # Off the paper's leaders, the eq. 13 plan can hold the closed loop in a poor local
+    # minimum: a straight leader, pattern (0.5 m, 3 pi/4), this start. Measured: with the
+    # paper's warm start the plan's cost stays at 0.357 and |l~| at 0.008 m for good; the
+    # roll-out of the feed-forward law (taken when 10 times better) frees it.
+    from formation_mpc.leaders import Line
+    from formation_mpc.sim import closed_loop
+
+    leader = Line(start=(0.0, 0.0), heading=0.0, speed=0.3)
+    model = LPsiModel(0.1, [0.5, 3 * np.pi / 4])
+    tails = {}
+    for ws in ("paper", "best"):
+        ctrl = FormationMPC(model, RobotSpec(), MPCSettings(warm_start=ws))
+        res = closed_loop(
+            model=model,
+            robot=RobotSpec(),
+            leader=leader,
+            initial_poses=[[-0.5, -0.1, 0.0]],
+            duration=40.0,
+            step=0.2,
+            controller=ctrl,
+        )
+        tails[ws] = np.abs(res.errors[res.times > 30.0]).max()
+    assert tails["paper"] > 1e-3  # the trap is real (documented in README)
+    assert tails["best"] < 1e-6

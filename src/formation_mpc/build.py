@@ -38,6 +38,7 @@ def build_settings(scenario: Any, **overrides: Any) -> MPCSettings:
         "terminal_region": bool(m.terminal_region),
         "solver": str(getattr(m, "solver", "sqp")),
         "max_solve_time": getattr(m, "max_solve_time", None),
+        "warm_start": str(getattr(m, "warm_start", "best")),
     }
     values.update(overrides)
     return MPCSettings(**values)

@@ -51,7 +51,14 @@ def compute_metrics(result: SimResult) -> dict[str, Any]:
         "closed_loop_cost": closed_loop_cost(result),
         "followers": {},
     }
-    for f, idx in enumerate(FOLLOWER_STATES[result.model]):
+    if result.state_followers:
+        groups = tuple(
+            tuple(i for i, o in enumerate(result.state_followers) if o == f)
+            for f in range(len(result.follower_names))
+        )
+    else:
+        groups = FOLLOWER_STATES[result.model]
+    for f, idx in enumerate(groups):
         names = [result.state_names[i] for i in idx]
         e = errs[:, list(idx)]
         thr = _thresholds(result.angle_states, idx)
@@ -110,6 +117,8 @@ def closed_loop_cost(result: SimResult) -> float:
     """``sum_k step * z_k' P z_k`` over the step instants (the issue's closed-loop cost)."""
     P = np.asarray(result.stage_weights, dtype=float)
     e = result.errors[: len(result.commands)]
+    if result.state_followers and P.size and e.shape[1] % P.size == 0:
+        P = np.tile(P, e.shape[1] // P.size)  # one weight pattern per link
     if P.shape != (e.shape[1],):
         return float("nan")
     return float(result.step * np.sum(e**2 * P[None, :]))

@@ -62,6 +62,7 @@ def run_metadata(result: SimResult) -> dict[str, Any]:
         "desired": result.desired.tolist(),
         "limits": result.limits,
         "stage_weights": result.stage_weights,
+        "state_followers": result.state_followers,
     }
 
 
@@ -149,4 +150,5 @@ def load_result(results_dir: str | Path) -> SimResult:
         reason=meta_all.get("reason", ""),
         controller=meta.get("controller", ""),
         stage_weights=list(meta.get("stage_weights", [])),
+        state_followers=list(meta.get("state_followers", [])),
     )

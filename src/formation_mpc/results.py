@@ -49,6 +49,9 @@ class SimResult:
         reason: Why a run stopped early (empty when completed).
         controller: Name of the controller that produced the commands.
         stage_weights: Diagonal of ``P``, for the closed-loop cost ``sum step z'Pz``.
+        state_followers: For each formation state, the index of the follower it belongs to
+            (empty: the paper's models, where ``l-psi`` has one follower and ``l-l`` gives
+            ``l_ij, psi_ij`` to ``j`` and ``l_ik, l_jk`` to ``k``).
     """
 
     name: str
@@ -70,6 +73,7 @@ class SimResult:
     reason: str = ""
     controller: str = ""
     stage_weights: list[float] = field(default_factory=list)
+    state_followers: list[int] = field(default_factory=list)
 
     @property
     def errors(self) -> NDArray[np.float64]:

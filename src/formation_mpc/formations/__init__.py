@@ -5,10 +5,18 @@ from __future__ import annotations
 from types import MappingProxyType
 
 from formation_mpc.formations.base import FormationModel, check_stability_condition
+from formation_mpc.formations.dd import DistanceDistanceModel
 from formation_mpc.formations.ll import LLModel
 from formation_mpc.formations.lpsi import LPsiModel
 
-__all__ = ["FormationModel", "LLModel", "LPsiModel", "check_stability_condition", "make_model"]
+__all__ = [
+    "DistanceDistanceModel",
+    "FormationModel",
+    "LLModel",
+    "LPsiModel",
+    "check_stability_condition",
+    "make_model",
+]
 
 MODELS = MappingProxyType({"l-psi": LPsiModel, "l-l": LLModel})
 

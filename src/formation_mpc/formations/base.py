@@ -119,6 +119,10 @@ class FormationModel(ABC):
 
     name: str = ""
     n_followers: int = 0
+    #: Robots the followers keep their pattern to (1: the leader; 2 for a two-distance link).
+    n_refs: int = 1
+    #: Number of terminal-region constraints.
+    n_region: int = 3
     state_names: tuple[str, ...] = ()
     #: Which formation states are angles (rad); the others are distances (m).
     angle_states: tuple[bool, ...] = ()
@@ -161,9 +165,9 @@ class FormationModel(ABC):
         """
 
     def _build_functions(self) -> None:
-        leader = ca.SX.sym("leader", 3)
+        leader = ca.SX.sym("leader", 3 * self.n_refs)
         poses = ca.SX.sym("poses", 3 * self.n_followers)
-        leader_u = ca.SX.sym("leader_u", 2)
+        leader_u = ca.SX.sym("leader_u", 2 * self.n_refs)
         desired = ca.SX.sym("desired", self.nz)
         u = ca.SX.sym("u", self.nu)
         parts = self.symbolic(leader, poses, leader_u, desired)
@@ -198,7 +202,7 @@ class FormationModel(ABC):
     def _args(
         self, leader: ArrayLike, poses: ArrayLike
     ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-        lp = np.asarray(leader, dtype=float).reshape(3)
+        lp = np.asarray(leader, dtype=float).reshape(3 * self.n_refs)
         fp = np.asarray(poses, dtype=float).reshape(3 * self.n_followers)
         return lp, fp
 
@@ -228,7 +232,7 @@ class FormationModel(ABC):
         """Error dynamics ``z' = -G u + F u_i`` (eq. 3, 6)."""
         lp, fp = self._args(leader, poses)
         uu = np.asarray(u, dtype=float).reshape(self.nu)
-        ui = np.asarray(leader_u, dtype=float).reshape(2)
+        ui = np.asarray(leader_u, dtype=float).reshape(2 * self.n_refs)
         return np.asarray(self.zdot_fn(lp, fp, uu, ui, self.desired)).reshape(-1)
 
     def terminal_region(
@@ -236,7 +240,7 @@ class FormationModel(ABC):
     ) -> NDArray[np.float64]:
         """Terminal-region constraint values ``h`` (eq. 21, 27); inside means ``h <= 0``."""
         lp, fp = self._args(leader, poses)
-        ui = np.asarray(leader_u, dtype=float).reshape(2)
+        ui = np.asarray(leader_u, dtype=float).reshape(2 * self.n_refs)
         return np.asarray(self.region_fn(lp, fp, ui, self.desired)).reshape(-1)
 
     def in_terminal_region(

@@ -3,10 +3,11 @@
 from __future__ import annotations
 
 from formation_mpc.mpc.controller import FormationMPC, LeaderPreview, StepInfo
-from formation_mpc.mpc.problem import MPCProblem, MPCSettings
+from formation_mpc.mpc.problem import Avoidance, MPCProblem, MPCSettings
 from formation_mpc.mpc.sqp import GaussNewtonSQP, IpoptSolver, SolveResult
 
 __all__ = [
+    "Avoidance",
     "FormationMPC",
     "GaussNewtonSQP",
     "IpoptSolver",

@@ -6,12 +6,19 @@ the last interval with the virtual terminal controller ``u = G^-1 K z`` evaluate
 predicted terminal state (saturated to the limits). The terminal controller only ever shapes
 this guess; it never drives a robot. The very first guess is zero input.
 
+With ``warm_start="best"`` (the default) the solver starts instead from a roll-out of the
+feed-forward law ``G^-1 (F u_ref + K z)`` when that plan's merit is
+:data:`BEST_START_FACTOR` times lower than the eq. 13 plan's. On the paper's scenarios this
+never changes the closed loop by more than rounding; off them it frees the closed loop from
+a poor local minimum that the eq. 13 plan can otherwise hold it in (see the tests).
+
 Whatever the optimizer does, :meth:`FormationMPC.step` returns a finite command within the
 robot's limits. When the solver raises, fails, returns non-finite numbers, delivers its plan
-after ``max_solve_time``, or returns a plan that leaves the terminal region while the
-constructed plan keeps it, the command comes from the first usable of: the constructed plan
-of eq. 13 from the previous step, the saturated terminal controller at the current state,
-and a stop (``v = 0, w = 0``). ``StepInfo.fallback`` says which.
+after ``max_solve_time``, or returns a plan that leaves the terminal region (by more than
+:data:`REGION_FALLBACK_TOL`) while the constructed plan keeps it, the command comes from the
+first usable of: the constructed plan of eq. 13 from the previous step, the saturated
+terminal controller at the current state, and a stop (``v = 0, w = 0``).
+``StepInfo.fallback`` says which.
 """
 
 from __future__ import annotations
@@ -26,11 +33,18 @@ from numpy.typing import ArrayLike, NDArray
 from formation_mpc.errors import SingularGeometryError
 from formation_mpc.formations.base import FormationModel
 from formation_mpc.leaders.base import LeaderTrack
-from formation_mpc.mpc.problem import MPCProblem, MPCSettings
+from formation_mpc.mpc.problem import Avoidance, MPCProblem, MPCSettings
 from formation_mpc.mpc.sqp import SolveResult, make_solver
 from formation_mpc.robot import RobotSpec
 
-__all__ = ["FormationMPC", "LeaderPreview", "StepInfo"]
+__all__ = ["BEST_START_FACTOR", "REGION_FALLBACK_TOL", "FormationMPC", "LeaderPreview", "StepInfo"]
+
+#: A plan whose terminal-region values exceed this is treated as leaving the region.
+REGION_FALLBACK_TOL = 1e-3
+
+#: With warm_start="best", the roll-out replaces the eq. 13 plan as the first guess only when
+#: its merit is this many times lower (a trapped eq. 13 plan is orders of magnitude worse).
+BEST_START_FACTOR = 10.0
 
 
 class LeaderPreview(Protocol):
@@ -96,6 +110,11 @@ class FormationMPC:
             :mod:`formation_mpc.mpc.sqp` (default: the one ``settings.solver`` names).
         compile: Compile the problem's functions to C (cached on disk); ``False`` runs them
             in CasADi's virtual machine (same results, slower, no compiler needed).
+        avoidance: Soft collision-avoidance terms (one-follower models only); neighbours
+            and obstacles are then passed to :meth:`step_with_track`.
+        problem: A problem built for another controller of the same model kind and
+            settings, to share (the desired pattern is a parameter, so robots of one kind
+            share one compiled problem); ``compile`` and ``avoidance`` are then ignored.
     """
 
     name = "mpc"
@@ -107,11 +126,19 @@ class FormationMPC:
         settings: MPCSettings,
         solver: Any = None,
         compile: bool = True,
+        avoidance: Avoidance | None = None,
+        problem: MPCProblem | None = None,
     ) -> None:
         self.model = model
         self.robot = robot
         self.settings = settings
-        self.problem = MPCProblem(model, robot, settings, compile=compile)
+        if problem is None:
+            problem = MPCProblem(model, robot, settings, compile=compile, avoidance=avoidance)
+        elif (problem.model.name, problem.model.nz) != (model.name, model.nz) or (
+            problem.settings != settings
+        ):
+            raise ValueError("problem: a shared problem must have this model's kind and settings")
+        self.problem = problem
         self.solver = solver if solver is not None else make_solver(self.problem)
         self._K = np.asarray(settings.K, dtype=float)
         self.reset()
@@ -120,6 +147,12 @@ class FormationMPC:
         """Forget the warm start: the next guess is zero input (the paper's first guess)."""
         self._guess = np.zeros(self.problem.n_u)
         self._has_previous = False
+        #: The plan applied at the last step, ``(N, nf, 2)`` (zeros before the first step).
+        self.last_plan = np.zeros((self.problem.N, self.model.n_followers, 2))
+        #: That plan shifted by one interval, the last filled with the feed-forward law
+        #: ``G^-1 (F u_ref + K z)`` at the predicted terminal state: what the robot is
+        #: expected to do next, for robots that follow it.
+        self.published = np.zeros((self.problem.N, self.model.n_followers, 2))
         self.last_result: SolveResult | None = None
 
     @property
@@ -151,14 +184,35 @@ class FormationMPC:
         return self.step_with_track(poses_arr, track, t_start)
 
     def step_with_track(
-        self, poses: NDArray[np.float64], track: LeaderTrack, t_start: float | None = None
+        self,
+        poses: NDArray[np.float64],
+        track: LeaderTrack,
+        t_start: float | None = None,
+        neighbors: NDArray[np.float64] | None = None,
+        obstacles: NDArray[np.float64] | None = None,
     ) -> tuple[NDArray[np.float64], StepInfo]:
-        """:meth:`step` with the leader already sampled at :meth:`preview_times`."""
+        """:meth:`step` with the leader already sampled at :meth:`preview_times`.
+
+        Args:
+            poses: Measured follower poses, ``(n_followers, 3)``.
+            track: The reference robot(s) at :meth:`preview_times` (for several reference
+                robots, their poses and inputs side by side in each row).
+            t_start: When the step began (for ``solve_ms``).
+            neighbors: With avoidance: neighbours' predicted centres, ``(2N + 1, n, 2)``.
+            obstacles: With avoidance: obstacles ``(m, 3)`` as ``x, y, radius``.
+        """
         t_start = time.perf_counter() if t_start is None else t_start
         prob = self.problem
         nf = self.model.n_followers
-        p = prob.pack(poses, track.poses, track.inputs[-1])
-        guess = self._guess
+        p = prob.pack(
+            poses,
+            track.poses,
+            track.inputs,
+            desired=self.model.desired,
+            neighbors=neighbors,
+            obstacles=obstacles,
+        )
+        guess, start = self._first_guess(p)
         fault, status, res = "", "", None
         if not np.all(np.isfinite(p)):
             fault, status = "non_finite_input", "non-finite measurement or leader state"
@@ -179,9 +233,11 @@ class FormationMPC:
                 fault = "solver_failed"
             elif budget is not None and res.solve_time > budget:
                 fault = "time_budget"
-            elif self._outside_region(res.h) and self._has_previous:
-                # The constructed plan of eq. 13 keeps the terminal region when the previous
-                # plan did; prefer it to an optimised plan that leaves the region.
+            elif self._outside_region(res.h, REGION_FALLBACK_TOL) and self._has_previous:
+                # The optimised plan clearly leaves the terminal region: prefer the
+                # constructed plan of eq. 13 if that one keeps it. (Small violations of an
+                # unconverged plan are left alone: replaying old plans for them was seen to
+                # lock a follower into a 3-step cycle.)
                 h_guess = prob.region_values(guess, p)
                 if np.all(np.isfinite(h_guess)) and not self._outside_region(h_guess):
                     fault = "terminal_region"
@@ -191,6 +247,7 @@ class FormationMPC:
             plan, fallback = self._fallback_plan(guess, track, poses)
         finished = self._finish(plan, p)
         command = self.robot.saturate(plan[0])
+        self.last_plan = self.robot.saturate(plan)
         self._has_previous = True
         if finished is None:  # even the prediction failed (non-finite state): hold the plan
             pred_poses = np.full((prob.N + 1, nf, 3), np.nan)
@@ -209,8 +266,28 @@ class FormationMPC:
             predicted_errors=pred_err,
             plan=plan,
             fallback=fallback,
+            extra={"warm_start": start},
         )
         return command, info
+
+    def _first_guess(self, p: NDArray[np.float64]) -> tuple[NDArray[np.float64], str]:
+        """The plan the solver starts from: eq. 13's, or the feed-forward roll-out if better."""
+        guess = self._guess
+        if self.settings.warm_start != "best" or not np.all(np.isfinite(p)):
+            return guess, "eq13"
+        roll = np.asarray(self.problem.rollout_fn(p, self._K), dtype=float).reshape(-1)
+        if not np.all(np.isfinite(roll)):
+            return guess, "eq13"
+        rho = getattr(self.solver, "penalty", 10.0)
+
+        def merit(u: NDArray[np.float64]) -> float:
+            J, h = self.problem.merit_parts_fn(u, p)
+            return float(J) + rho * float(np.sum(np.maximum(np.asarray(h), 0.0)))
+
+        m_guess, m_roll = merit(guess), merit(roll)
+        if np.isfinite(m_roll) and not (m_guess <= BEST_START_FACTOR * m_roll):
+            return roll, "rollout"
+        return guess, "eq13"
 
     @staticmethod
     def _outside_region(h: NDArray[np.float64], tol: float = 1e-6) -> bool:
@@ -239,7 +316,7 @@ class FormationMPC:
         prob, nf = self.problem, self.model.n_followers
         if not np.all(np.isfinite(p)):
             return None
-        node_poses, node_z, J, h, tail, sing = prob.finish_fn(plan.reshape(-1), p, self._K)
+        node_poses, node_z, J, h, tail, sing, tail_ff = prob.finish_fn(plan.reshape(-1), p, self._K)
         pred_poses = np.asarray(node_poses).T.reshape(prob.N + 1, nf, 3)
         pred_err = np.asarray(node_z).T
         # Eq. 13: shift the plan by one interval; the terminal law G^-1 K z at the predicted
@@ -247,6 +324,10 @@ class FormationMPC:
         tail = np.asarray(tail, dtype=float).reshape(nf, 2)
         if abs(float(sing)) < 1e-6 or not np.all(np.isfinite(tail)):
             tail = plan[-1]
+        tail_ff = np.asarray(tail_ff, dtype=float).reshape(nf, 2)
+        if abs(float(sing)) < 1e-6 or not np.all(np.isfinite(tail_ff)):
+            tail_ff = plan[-1]
         nxt = np.concatenate([plan[1:], self.robot.saturate(tail)[None]], axis=0)
         self._guess = self.robot.saturate(nxt).reshape(-1)
+        self.published = self.robot.saturate(np.concatenate([plan[1:], tail_ff[None]], axis=0))
         return pred_poses, pred_err, float(J), np.asarray(h, dtype=float).reshape(-1)

@@ -48,6 +48,11 @@ class MPCSettings:
         K: Terminal-controller gains (diagonal).
         terminal_region: Whether the terminal-region constraint is imposed.
         solver: ``"sqp"`` (Gauss-Newton SQP, the default) or ``"ipopt"``.
+        warm_start: ``"paper"``: every step starts from the constructed plan of eq. 13 (the
+            previous plan shifted, the terminal law filling the last interval). ``"best"``
+            (default): also roll out the feed-forward law ``G^-1 (F u_ref + K z)`` from the
+            measured state and start from whichever of the two has the lower merit (cost
+            plus penalised terminal-region violation).
         max_solve_time: Optional per-step time budget (s).
     """
 
@@ -60,6 +65,7 @@ class MPCSettings:
     terminal_region: bool = True
     solver: str = "sqp"
     max_solve_time: float | None = None
+    warm_start: str = "best"
 
     @property
     def n_intervals(self) -> int:
@@ -88,6 +94,10 @@ class MPCSettings:
                 raise ConfigurationError(f"mpc.{name}", f"needs {nz} values, got {len(vals)}")
         if self.solver not in ("sqp", "ipopt"):
             raise ConfigurationError("mpc.solver", f"must be 'sqp' or 'ipopt', got {self.solver!r}")
+        if self.warm_start not in ("paper", "best"):
+            raise ConfigurationError(
+                "mpc.warm_start", f"must be 'paper' or 'best', got {self.warm_start!r}"
+            )
         if self.max_solve_time is not None and not (self.max_solve_time > 0):
             raise ConfigurationError(
                 "mpc.max_solve_time", f"must be > 0 s, got {self.max_solve_time}"
@@ -97,6 +107,31 @@ class MPCSettings:
             raise ConfigurationError(
                 "mpc.S", f"the l-l terminal region (eq. 27) needs S[0] == S[2], got {list(self.S)}"
             )
+
+
+@dataclass(frozen=True)
+class Avoidance:
+    """Soft collision-avoidance terms for a follower that plans alone (one robot per MPC).
+
+    The plan's centre must stay ``safety_radius`` from each neighbour's predicted centre and
+    outside each circular obstacle (its radius plus ``safety_radius / 2``); violations are
+    penalised in the cost at every quadrature instant with ``weight * violation^2`` (a soft
+    constraint, so the problem stays feasible), and reported by the simulator.
+
+    Attributes:
+        safety_radius: Smallest allowed distance between two robots' centres (m).
+        weight: Penalty weight of a violation (per m^2 s).
+        n_neighbors: Neighbour slots in the problem (unused slots are parked far away).
+        n_obstacles: Obstacle slots in the problem.
+    """
+
+    safety_radius: float = 0.3
+    weight: float = 1000.0
+    n_neighbors: int = 4
+    n_obstacles: int = 0
+
+    #: Where an unused neighbour or obstacle slot is parked (m).
+    far = 1.0e6
 
 
 class MPCProblem:
@@ -115,7 +150,8 @@ class MPCProblem:
         linearize_fn: ``(u, p) -> (r, dr/du, h, dh/du)``.
         merit_parts_fn: ``(u, p) -> (J, h)``.
         predict_fn: ``(u, p) -> (poses at nodes (3nf x N+1), z at nodes (nz x N+1))``.
-        finish_fn: ``(u, p, K) -> (node poses, node errors, J, h, G^-1 K z_N, singularity)``.
+        finish_fn: ``(u, p, K) -> (node poses, node errors, J, h, G^-1 K z_N, singularity,
+            G^-1 (F u_ref + K z_N))``.
         qp_fn: ``(u, p, reg, rho) -> (H, g, A, ubA, J, h)``: the Gauss-Newton QP of one SQP
             iteration in the variables ``[du, s]`` (step and terminal-region slacks).
         linesearch_fn: ``(u, du, p, rho) -> (phi, J, viol)`` for the trial points
@@ -132,8 +168,10 @@ class MPCProblem:
         robot: RobotSpec,
         settings: MPCSettings,
         compile: bool = True,
+        avoidance: Avoidance | None = None,
     ) -> None:
         settings.validate(model.nz)
+        self.avoidance = avoidance
         self.model = model
         self.robot = robot
         self.settings = settings
@@ -141,11 +179,14 @@ class MPCProblem:
         self.dt = settings.horizon / self.N
         nu, nf, nz = model.nu, model.n_followers, model.nz
         self.n_u = self.N * nu
-        self.n_h = 3 if settings.terminal_region else 0
+        self.n_h = model.n_region if settings.terminal_region else 0
         self.quad_offsets = np.arange(2 * self.N + 1) * (self.dt / 2.0)
         self.lbu = np.tile(np.tile(robot.lower, nf), self.N)
         self.ubu = np.tile(np.tile(robot.upper, nf), self.N)
-        self.n_p = 3 * nf + 3 * (2 * self.N + 1) + 2 + nz
+        nr, nq = model.n_refs, 2 * self.N + 1
+        self.n_nb = avoidance.n_neighbors if avoidance else 0
+        self.n_ob = avoidance.n_obstacles if avoidance else 0
+        self.n_p = 3 * nf + 5 * nr * nq + nz + 2 * self.n_nb * nq + 3 * self.n_ob
         self._build()
         self._build_sqp_functions()
         self.compile_info = CompileInfo(False, False, 0.0, "", "compilation not requested")
@@ -157,29 +198,55 @@ class MPCProblem:
         self,
         poses: ArrayLike,
         leader_poses: ArrayLike,
-        leader_input_T: ArrayLike,
+        leader_inputs: ArrayLike,
         desired: ArrayLike | None = None,
+        neighbors: ArrayLike | None = None,
+        obstacles: ArrayLike | None = None,
     ) -> NDArray[np.float64]:
         """Build the parameter vector.
 
         Args:
             poses: Followers' measured poses ``(n_followers, 3)``.
-            leader_poses: Leader poses at ``t + quad_offsets``, ``(2N + 1, 3)``.
-            leader_input_T: Leader input ``[v, w]`` at ``t + T``.
+            leader_poses: Reference poses at ``t + quad_offsets``: ``(2N + 1, 3)`` for the
+                leader, ``(2N + 1, 3 * n_refs)`` for several reference robots.
+            leader_inputs: Reference inputs ``[v, w, ...]`` at the same instants,
+                ``(2N + 1, 2 * n_refs)``; a single row is taken as the input at ``t + T``
+                and held at every instant.
             desired: Desired pattern (default: the model's).
+            neighbors: With avoidance: neighbours' predicted centres at the same instants,
+                ``(2N + 1, n, 2)`` with ``n <= n_neighbors`` (missing slots parked far away).
+            obstacles: With avoidance: ``(m, 3)`` rows ``x, y, radius`` (m), ``m <= n_obstacles``.
         """
         des = self.model.desired if desired is None else np.asarray(desired, dtype=float)
-        lp = np.asarray(leader_poses, dtype=float)
-        if lp.shape != (2 * self.N + 1, 3):
-            raise ValueError(f"leader_poses: expected shape {(2 * self.N + 1, 3)}, got {lp.shape}")
-        return np.concatenate(
-            [
-                np.asarray(poses, dtype=float).reshape(-1),
-                lp.reshape(-1),
-                np.asarray(leader_input_T, dtype=float).reshape(2),
-                des.reshape(-1),
-            ]
-        )
+        nr, nq = self.model.n_refs, 2 * self.N + 1
+        lp = np.asarray(leader_poses, dtype=float).reshape(nq, -1)
+        if lp.shape != (nq, 3 * nr):
+            raise ValueError(f"leader_poses: expected shape {(nq, 3 * nr)}, got {lp.shape}")
+        parts = [
+            np.asarray(poses, dtype=float).reshape(-1),
+            lp.reshape(-1),
+            np.broadcast_to(
+                np.asarray(leader_inputs, dtype=float).reshape(-1, 2 * nr), (nq, 2 * nr)
+            ).reshape(-1),
+            des.reshape(-1),
+        ]
+        if self.n_nb:
+            nb = np.full((nq, self.n_nb, 2), Avoidance.far)
+            if neighbors is not None and np.size(neighbors):
+                arr = np.asarray(neighbors, dtype=float).reshape(nq, -1, 2)
+                if arr.shape[1] > self.n_nb:
+                    raise ValueError(f"neighbors: at most {self.n_nb}, got {arr.shape[1]}")
+                nb[:, : arr.shape[1]] = arr
+            parts.append(nb.reshape(-1))
+        if self.n_ob:
+            ob = np.tile([Avoidance.far, Avoidance.far, 0.0], (self.n_ob, 1))
+            if obstacles is not None and np.size(obstacles):
+                arr = np.asarray(obstacles, dtype=float).reshape(-1, 3)
+                if arr.shape[0] > self.n_ob:
+                    raise ValueError(f"obstacles: at most {self.n_ob}, got {arr.shape[0]}")
+                ob[: arr.shape[0]] = arr
+            parts.append(ob.reshape(-1))
+        return np.concatenate(parts)
 
     # ---------------------------------------------------------------- build
     def _build(self) -> None:
@@ -187,12 +254,19 @@ class MPCProblem:
         N, dt, nf, nu, nz = self.N, self.dt, m.n_followers, m.nu, m.nz
         u = ca.SX.sym("u", self.n_u)
         p = ca.SX.sym("p", self.n_p)
+        nr, nq = m.n_refs, 2 * N + 1
         poses0 = p[: 3 * nf]
         off = 3 * nf
-        leader_q = [p[off + 3 * k : off + 3 * k + 3] for k in range(2 * N + 1)]
-        off += 3 * (2 * N + 1)
-        leader_u_T = p[off : off + 2]
-        desired = p[off + 2 : off + 2 + nz]
+        leader_q = [p[off + 3 * nr * k : off + 3 * nr * (k + 1)] for k in range(nq)]
+        off += 3 * nr * nq
+        leader_uq = [p[off + 2 * nr * k : off + 2 * nr * (k + 1)] for k in range(nq)]
+        leader_u_T = leader_uq[-1]
+        off += 2 * nr * nq
+        desired = p[off : off + nz]
+        off += nz
+        nb_q = [p[off + 2 * self.n_nb * k : off + 2 * self.n_nb * (k + 1)] for k in range(nq)]
+        off += 2 * self.n_nb * nq
+        obst = p[off : off + 3 * self.n_ob]
 
         sqrtP = np.sqrt(np.asarray(s.P, dtype=float))
         sqrtS = np.sqrt(0.5 * np.asarray(s.S, dtype=float))
@@ -206,6 +280,7 @@ class MPCProblem:
             return m.error_fn(leader_q[k], poses, desired)
 
         residuals = []
+        avoid: list[ca.SX] = []
         node_poses = [poses0]
         node_z = []
         poses = poses0
@@ -226,11 +301,14 @@ class MPCProblem:
             z_end = error(2 * n + 2, poses)
             residuals.append(np.sqrt(simpson[2 * n + 1]) * sqrtP * z_mid)
             residuals.append(np.sqrt(simpson[2 * n + 2]) * sqrtP * z_end)
+            if self.avoidance is not None:
+                for k, pk in ((2 * n + 1, mid), (2 * n + 2, poses)):
+                    avoid.append(self._avoidance_residuals(pk, nb_q[k], obst, simpson[k]))
             node_poses.append(poses)
             node_z.append(z_end)
         zN = node_z[-1]
         residuals.append(sqrtS * zN)
-        r = ca.vertcat(*residuals)
+        r = ca.vertcat(*residuals, *avoid)
         if self.n_h:
             h = m.region_fn(leader_q[-1], poses, leader_u_T, desired)
         else:
@@ -249,13 +327,51 @@ class MPCProblem:
         gains = ca.SX.sym("K", nz)
         G_T = m.G_fn(leader_q[-1], poses, desired)
         tail = ca.solve(G_T, gains * zN)
+        # The same law with the reference robots' feed-forward, G^-1 (F u_ref + K z): the
+        # motion that keeps the pattern, used to predict a robot for those who follow it.
+        F_T = m.F_fn(leader_q[-1], poses, desired)
+        tail_ff = ca.solve(G_T, F_T @ leader_u_T + gains * zN)
         sing = m.singularity_fn(leader_q[-1], poses, desired)
+        # A second first guess: the feed-forward law u = sat(G^-1 (F u_ref + K z)) rolled
+        # out over the horizon from the measured poses (see FormationMPC, warm_start="best").
+        roll, pr = [], poses0
+        for n in range(N):
+            k = 2 * n
+            Gn = m.G_fn(leader_q[k], pr, desired)
+            Fn = m.F_fn(leader_q[k], pr, desired)
+            zn = m.error_fn(leader_q[k], pr, desired)
+            un = ca.solve(Gn, Fn @ leader_uq[k] + gains * zn)
+            un = ca.fmin(ca.fmax(un, np.tile(self.robot.lower, nf)), np.tile(self.robot.upper, nf))
+            roll.append(un)
+            pr = ca.vertcat(
+                *[arc_step_sym(pr[3 * f : 3 * f + 3], un[2 * f : 2 * f + 2], dt) for f in range(nf)]
+            )
+        self.rollout_fn = ca.Function("fmpc_rollout", [p, gains], [ca.vertcat(*roll)])
         self.finish_fn = ca.Function(
             "fmpc_finish",
             [u, p, gains],
-            [ca.horzcat(*node_poses), ca.horzcat(*node_z), J, h, tail, sing],
+            [ca.horzcat(*node_poses), ca.horzcat(*node_z), J, h, tail, sing, tail_ff],
         )
         self.nlp = {"x": u, "p": p, "f": J, "g": h}
+
+    def _avoidance_residuals(
+        self, poses: ca.SX, neighbors: ca.SX, obstacles: ca.SX, weight: float
+    ) -> ca.SX:
+        """``sqrt(w) * max(0, clearance needed - distance)`` to neighbours and obstacles."""
+        av = self.avoidance
+        assert av is not None
+        c = poses[:2]
+        out = []
+        scale = np.sqrt(av.weight * weight)
+        for j in range(self.n_nb):
+            dx, dy = c[0] - neighbors[2 * j], c[1] - neighbors[2 * j + 1]
+            dist = ca.sqrt(dx * dx + dy * dy + 1e-12)
+            out.append(scale * ca.fmax(0, av.safety_radius - dist))
+        for j in range(self.n_ob):
+            dx, dy = c[0] - obstacles[3 * j], c[1] - obstacles[3 * j + 1]
+            dist = ca.sqrt(dx * dx + dy * dy + 1e-12)
+            out.append(scale * ca.fmax(0, obstacles[3 * j + 2] + 0.5 * av.safety_radius - dist))
+        return ca.vertcat(*out) if out else ca.SX(0, 1)
 
     def _build_sqp_functions(self) -> None:
         n, nh = self.n_u, self.n_h
@@ -290,7 +406,14 @@ class MPCProblem:
         )
 
     def _compile(self) -> None:
-        names = ("qp_fn", "linesearch_fn", "merit_parts_fn", "predict_fn", "finish_fn")
+        names = (
+            "qp_fn",
+            "linesearch_fn",
+            "merit_parts_fn",
+            "predict_fn",
+            "finish_fn",
+            "rollout_fn",
+        )
         funcs = [getattr(self, a) for a in names]
         compiled, info = compile_functions(funcs, tag=f"fmpc_{self.model.name.replace('-', '')}")
         for attr, f in zip(names, funcs, strict=True):

@@ -1,0 +1,71 @@
+"""The two-distance link: one follower keeps distances to two reference robots.
+
+This is the l-l model's second follower on its own, for formations in which every follower
+runs its own MPC: follower ``k`` keeps ``l_ak`` from robot ``a``'s centre to its hand point
+and ``l_bk`` from robot ``b``'s centre (``a`` may be the virtual leader). With ``a`` the
+leader and ``b`` the follower ``j`` these are the paper's ``l_ik`` and ``l_jk``. The motion of
+``a`` and ``b`` enters as known inputs::
+
+    z' = -G u_k + F [v_a, w_a, v_b, w_b]
+    G = [[cos g_ak, d sin g_ak], [cos g_bk, d sin g_bk]],  g_xk = theta_x + psi_xk - theta_k
+    F = [[cos psi_ak, 0, 0, 0], [0, 0, cos psi_bk, 0]]
+
+``det G = d sin(g_bk - g_ak)``. Under the terminal law ``u = G^-1 K z``, ``g' + L =
+z'(P - SK)z + z'SF u_refs``; the terminal region ``l~_ak cos psi_ak <= 0``,
+``l~_bk cos psi_bk <= 0`` makes the last term non-positive for ``v_a, v_b >= 0``, the
+analogue of the paper's eq. 27. The pattern fixes ``k`` up to a mirror image across the line
+through ``a`` and ``b``.
+"""
+
+from __future__ import annotations
+
+import casadi as ca
+
+from formation_mpc.formations.base import FormationModel, SymbolicParts
+
+__all__ = ["DistanceDistanceModel"]
+
+
+class DistanceDistanceModel(FormationModel):
+    """Two-distance link of one follower to reference robots ``a`` and ``b``."""
+
+    name = "l-l-link"
+    n_followers = 1
+    n_refs = 2
+    n_region = 2
+    state_names = ("l_a", "l_b")
+    angle_states = (False, False)
+
+    def symbolic(
+        self, leader: ca.SX, poses: ca.SX, leader_u: ca.SX, desired: ca.SX
+    ) -> SymbolicParts:
+        """See :meth:`FormationModel.symbolic`; ``leader`` stacks the poses of ``a``, ``b``."""
+        d = self.d
+        thk = poses[2]
+        hx = poses[0] + d * ca.cos(thk)
+        hy = poses[1] + d * ca.sin(thk)
+        ls, psis, gammas = [], [], []
+        for r in range(2):
+            xr, yr, thr = leader[3 * r], leader[3 * r + 1], leader[3 * r + 2]
+            dx, dy = hx - xr, hy - yr
+            ls.append(ca.sqrt(dx * dx + dy * dy))
+            psi = ca.atan2(dy, dx) - thr
+            psis.append(psi)
+            gammas.append(thr + psi - thk)
+        G = ca.vertcat(
+            ca.horzcat(ca.cos(gammas[0]), d * ca.sin(gammas[0])),
+            ca.horzcat(ca.cos(gammas[1]), d * ca.sin(gammas[1])),
+        )
+        F = ca.vertcat(
+            ca.horzcat(ca.cos(psis[0]), 0, 0, 0),
+            ca.horzcat(0, 0, ca.cos(psis[1]), 0),
+        )
+        z = desired - ca.vertcat(*ls)
+        region = ca.vertcat(z[0] * ca.cos(psis[0]), z[1] * ca.cos(psis[1]))
+        return SymbolicParts(
+            states=ca.vertcat(*ls),
+            G=G,
+            F=F,
+            region=region,
+            singularity=ca.sin(gammas[1] - gammas[0]),
+        )

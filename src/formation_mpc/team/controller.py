@@ -1,0 +1,215 @@
+"""One MPC per follower, with local information only (the paper's distributed mode).
+
+Each follower solves its own problem: its link model (l-psi to one robot, or two distances
+to two robots), its own measured pose, and, for every robot it follows or avoids, that
+robot's measured pose and *published plan*: the plan that robot applied at the previous
+step, shifted by one interval (see :meth:`TeamMPC.published_plans`). The virtual leader's
+future is known exactly. Steps are synchronous: all plans are published before anyone solves, so the order
+in which followers solve within a step cannot change the result.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from formation_mpc.formations import DistanceDistanceModel, LPsiModel
+from formation_mpc.leaders.base import Leader, LeaderTrack
+from formation_mpc.mpc import Avoidance, FormationMPC, MPCProblem, MPCSettings
+from formation_mpc.mpc.sqp import make_solver
+from formation_mpc.robot import RobotSpec, arc_step
+from formation_mpc.team.graph import LEADER, FormationGraph
+
+__all__ = ["TeamMPC", "TeamStepInfo", "plan_track"]
+
+
+def plan_track(
+    pose: NDArray[np.float64], plan: NDArray[np.float64], dt: float, t0: float
+) -> LeaderTrack:
+    """A robot's predicted poses and inputs at the quadrature instants of its plan.
+
+    Args:
+        pose: The robot's current pose ``(3,)``.
+        plan: Its piecewise-constant inputs ``(N, 2)``.
+        dt: Interval length (s).
+        t0: Current time (s).
+
+    Returns:
+        ``2N + 1`` samples at ``t0 + k dt / 2``; the input at the last one is the last
+        interval's.
+    """
+    N = len(plan)
+    poses = np.empty((2 * N + 1, 3))
+    inputs = np.empty((2 * N + 1, 2))
+    poses[0] = pose
+    p = np.asarray(pose, dtype=float)
+    for n in range(N):
+        u = plan[n]
+        poses[2 * n + 1] = arc_step(p, u, dt / 2)
+        p = arc_step(p, u, dt)
+        poses[2 * n + 2] = p
+        inputs[2 * n] = u
+        inputs[2 * n + 1] = u
+    inputs[2 * N] = plan[-1]
+    return LeaderTrack(times=t0 + np.arange(2 * N + 1) * dt / 2, poses=poses, inputs=inputs)
+
+
+@dataclass
+class TeamStepInfo:
+    """Diagnostics of one synchronous team step.
+
+    Attributes:
+        per_robot: Each follower's :class:`~formation_mpc.mpc.StepInfo`.
+        solve_ms: Wall time of the whole step (all followers), ms.
+    """
+
+    per_robot: dict[str, Any] = field(default_factory=dict)
+    solve_ms: float = 0.0
+
+    def as_row(self) -> dict[str, Any]:
+        """Aggregated diagnostics for ``trajectory.csv``."""
+        infos = list(self.per_robot.values())
+        fallbacks = [i.fallback for i in infos if i.fallback]
+        statuses = sorted({i.status.split(":")[0] for i in infos})
+        return {
+            "cost": float(sum(i.cost for i in infos)),
+            "iterations": float(np.mean([i.iterations for i in infos])),
+            "status": "+".join(statuses),
+            "solve_ms": self.solve_ms,
+            "terminal_ok": all(i.terminal_ok for i in infos),
+            "fallback": ",".join(fallbacks),
+        }
+
+
+class TeamMPC:
+    """One :class:`FormationMPC` per follower of a formation graph.
+
+    Followers of one link kind share one compiled problem (the desired pattern is a
+    parameter), so a formation of 50 costs two problem builds at most.
+
+    Args:
+        graph: The formation graph.
+        robot: Limits and hand-point offset (all robots alike).
+        settings: MPC settings (``P``, ``S``, ``K`` of length 2).
+        avoidance: Collision-avoidance settings, or ``None`` for none.
+        obstacles: Circular obstacles ``(m, 3)`` as ``x, y, radius``.
+        compile: Compile the problems to C (see :class:`FormationMPC`).
+    """
+
+    name = "team-mpc"
+
+    def __init__(
+        self,
+        graph: FormationGraph,
+        robot: RobotSpec,
+        settings: MPCSettings,
+        avoidance: Avoidance | None = None,
+        obstacles: NDArray[np.float64] | None = None,
+        compile: bool = True,
+    ) -> None:
+        self.graph = graph
+        self.robot = robot
+        self.settings = settings
+        self.obstacles = (
+            np.zeros((0, 3)) if obstacles is None else np.asarray(obstacles, float).reshape(-1, 3)
+        )
+        if avoidance is not None and avoidance.n_obstacles < len(self.obstacles):
+            raise ValueError("avoidance.n_obstacles: fewer slots than obstacles")
+        self.avoidance = avoidance
+        self.names = graph.names
+        shared: dict[str, tuple[MPCProblem, Any]] = {}
+        self.controllers: dict[str, FormationMPC] = {}
+        for lk in graph.links:
+            model = (LPsiModel if lk.kind == "l-psi" else DistanceDistanceModel)(
+                robot.d, lk.desired
+            )
+            if lk.kind not in shared:
+                prob = MPCProblem(model, robot, settings, compile=compile, avoidance=avoidance)
+                shared[lk.kind] = (prob, make_solver(prob))
+            prob, solver = shared[lk.kind]
+            self.controllers[lk.follower] = FormationMPC(
+                model, robot, settings, solver=solver, problem=prob
+            )
+        self.problems = {k: v[0] for k, v in shared.items()}
+        self.N = settings.n_intervals
+        self.dt = settings.horizon / self.N
+
+    def reset(self) -> None:
+        """Every follower's first guess becomes zero input again."""
+        for c in self.controllers.values():
+            c.reset()
+
+    def published_plans(self) -> dict[str, NDArray[np.float64]]:
+        """What each follower tells the robots that follow or avoid it, ``(N, 2)``.
+
+        Its plan of the previous step, shifted by one interval, with the final interval
+        filled by the feed-forward law ``G^-1 (F u_ref + K z)`` at its predicted terminal
+        state (see :attr:`FormationMPC.published`). Its own warm start fills that interval
+        with the paper's terminal law instead, which is zero at zero error: announced to
+        others, it would predict a robot that stops at the end of every horizon.
+        """
+        return {n: c.published[:, 0, :] for n, c in self.controllers.items()}
+
+    def step(
+        self, t: float, poses: NDArray[np.float64], leader: Leader, order: list[str] | None = None
+    ) -> tuple[NDArray[np.float64], TeamStepInfo]:
+        """One synchronous step of every follower.
+
+        Args:
+            t: Current time (s).
+            poses: Measured poses of the followers, ``(n, 3)`` in :attr:`names` order.
+            leader: The virtual leader (exact preview).
+            order: Solving order (a permutation of the names); it does not change the result.
+
+        Returns:
+            Commands ``(n, 2)`` in :attr:`names` order, and diagnostics.
+        """
+        t0 = time.perf_counter()
+        poses = np.asarray(poses, dtype=float).reshape(len(self.names), 3)
+        index = {n: i for i, n in enumerate(self.names)}
+        plans = self.published_plans()  # all published before anyone solves
+        tracks = {n: plan_track(poses[index[n]], plans[n], self.dt, t) for n in self.names}
+        tracks[LEADER] = leader.sample(t + np.arange(2 * self.N + 1) * self.dt / 2)
+        commands = np.zeros((len(self.names), 2))
+        info = TeamStepInfo()
+        for name in order or list(self.names):
+            lk = self.graph.link(name)
+            refs = [tracks[r] for r in lk.refs]
+            track = (
+                refs[0]
+                if len(refs) == 1
+                else LeaderTrack(
+                    times=refs[0].times,
+                    poses=np.hstack([r.poses for r in refs]),
+                    inputs=np.hstack([r.inputs for r in refs]),
+                )
+            )
+            nb = self._neighbors(name, poses, index, tracks)
+            u, step_info = self.controllers[name].step_with_track(
+                poses[index[name]][None, :], track, neighbors=nb, obstacles=self.obstacles
+            )
+            commands[index[name]] = u[0]
+            info.per_robot[name] = step_info
+        info.solve_ms = (time.perf_counter() - t0) * 1e3
+        return commands, info
+
+    def _neighbors(
+        self,
+        name: str,
+        poses: NDArray[np.float64],
+        index: dict[str, int],
+        tracks: dict[str, LeaderTrack],
+    ) -> NDArray[np.float64] | None:
+        """Predicted centres of the nearest other followers, ``(2N + 1, m, 2)``."""
+        av = self.avoidance
+        if av is None or av.n_neighbors == 0 or len(self.names) < 2:
+            return None
+        me = poses[index[name], :2]
+        others = [n for n in self.names if n != name]
+        dist = np.array([np.linalg.norm(poses[index[n], :2] - me) for n in others])
+        nearest = [others[i] for i in np.argsort(dist)[: av.n_neighbors]]
+        return np.stack([tracks[n].poses[:, :2] for n in nearest], axis=1)
