@@ -4,8 +4,8 @@ Each follower solves its own problem: its link model (l-psi to one robot, or two
 to two robots), its own measured pose, and, for every robot it follows or avoids, that
 robot's measured pose and *published plan*: the plan that robot applied at the previous
 step, shifted by one interval (see :meth:`TeamMPC.published_plans`). The virtual leader's
-future is known exactly. Steps are synchronous: all plans are published before anyone solves, so the order
-in which followers solve within a step cannot change the result.
+future is known exactly. Steps are synchronous: all plans are published before anyone
+solves, so the order in which followers solve within a step cannot change the result.
 """
 
 from __future__ import annotations
