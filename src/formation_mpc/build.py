@@ -44,6 +44,32 @@ def build_settings(scenario: Any, **overrides: Any) -> MPCSettings:
     return MPCSettings(**values)
 
 
+def build_team_controller(scenario: Any, kind: str = "mpc", **overrides: Any) -> Any:
+    """One MPC per follower for a team scenario (``model: team``)."""
+    from formation_mpc.mpc import Avoidance
+    from formation_mpc.team import TeamMPC
+
+    if kind != "mpc":
+        raise ValueError(f"controller: team scenarios run with 'mpc' only, got {kind!r}")
+    obstacles = scenario.obstacles_array()
+    radius = scenario.safety_radius
+    avoidance = None
+    if radius is not None or len(obstacles):
+        avoidance = Avoidance(
+            safety_radius=float(radius or 0.0),
+            weight=float(getattr(scenario, "avoidance_weight", 1000.0) or 1000.0),
+            n_neighbors=4 if radius is not None else 0,
+            n_obstacles=len(obstacles),
+        )
+    return TeamMPC(
+        scenario.team_graph(),
+        scenario.robot_spec(),
+        build_settings(scenario, **overrides),
+        avoidance=avoidance,
+        obstacles=obstacles,
+    )
+
+
 def build_controller(
     scenario: Any, kind: str = "mpc", *, model: FormationModel | None = None, **overrides: Any
 ) -> FormationMPC | FeedbackLinearization:

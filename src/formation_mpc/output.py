@@ -63,6 +63,9 @@ def run_metadata(result: SimResult) -> dict[str, Any]:
         "limits": result.limits,
         "stage_weights": result.stage_weights,
         "state_followers": result.state_followers,
+        "links": result.links,
+        "obstacles": result.obstacles,
+        "safety_radius": result.safety_radius,
     }
 
 
@@ -151,4 +154,7 @@ def load_result(results_dir: str | Path) -> SimResult:
         controller=meta.get("controller", ""),
         stage_weights=list(meta.get("stage_weights", [])),
         state_followers=list(meta.get("state_followers", [])),
+        links=list(meta.get("links", [])),
+        obstacles=[list(o) for o in meta.get("obstacles", [])],
+        safety_radius=meta.get("safety_radius"),
     )

@@ -74,6 +74,9 @@ class SimResult:
     controller: str = ""
     stage_weights: list[float] = field(default_factory=list)
     state_followers: list[int] = field(default_factory=list)
+    links: list[dict[str, Any]] = field(default_factory=list)
+    obstacles: list[list[float]] = field(default_factory=list)
+    safety_radius: float | None = None
 
     @property
     def errors(self) -> NDArray[np.float64]:

@@ -218,7 +218,37 @@ def closed_loop(
         reason=reason,
         controller=getattr(controller, "name", type(controller).__name__),
         stage_weights=[] if stage_weights is None else [float(x) for x in np.ravel(stage_weights)],
+        links=paper_links(model.name, list(names), model.desired),
     )
+
+
+def paper_links(model: str, names: list[str], desired: NDArray[np.float64]) -> list[dict[str, Any]]:
+    """The links of the paper's models, in the form :class:`SimResult` records."""
+    if model == "l-psi":
+        return [
+            {
+                "follower": names[0],
+                "refs": ["leader"],
+                "kind": "l-psi",
+                "desired": [float(desired[0]), float(desired[1])],
+            }
+        ]
+    if model == "l-l":
+        return [
+            {
+                "follower": names[0],
+                "refs": ["leader"],
+                "kind": "l-psi",
+                "desired": [float(desired[0]), float(desired[1])],
+            },
+            {
+                "follower": names[1],
+                "refs": ["leader", names[0]],
+                "kind": "l-l",
+                "desired": [float(desired[2]), float(desired[3])],
+            },
+        ]
+    return []
 
 
 def simulate(
@@ -237,6 +267,8 @@ def simulate(
     """
     from formation_mpc.build import build_controller, build_model
 
+    if getattr(scenario, "is_team", False):
+        return _simulate_team_scenario(scenario, controller, progress)
     model = build_model(scenario)
     dist = Disturbances.from_config(getattr(scenario, "disturbances", None))
     ctrl = (
@@ -257,4 +289,31 @@ def simulate(
         stage_weights=scenario.mpc.P,
         progress=progress,
         disturbances=dist,
+    )
+
+
+def _simulate_team_scenario(
+    scenario: Any, controller: Any, progress: Callable[[int, int], None] | None
+) -> SimResult:
+    from formation_mpc.build import build_team_controller
+    from formation_mpc.team import simulate_team
+
+    if Disturbances.from_config(getattr(scenario, "disturbances", None)) != Disturbances():
+        raise ValueError("disturbances: not yet supported for team scenarios")
+    ctrl = (
+        build_team_controller(scenario, controller) if isinstance(controller, str) else controller
+    )
+    return simulate_team(
+        graph=scenario.team_graph(),
+        robot=scenario.robot_spec(),
+        leader=scenario.build_leader(),
+        initial_poses=scenario.initial_poses,
+        duration=scenario.duration,
+        step=scenario.mpc.step,
+        controller=ctrl,
+        obstacles=scenario.obstacles_array(),
+        name=scenario.name,
+        stage_weights=scenario.mpc.P,
+        progress=progress,
+        safety_radius=scenario.safety_radius,
     )

@@ -113,8 +113,9 @@ class MPCSettings:
 class Avoidance:
     """Soft collision-avoidance terms for a follower that plans alone (one robot per MPC).
 
-    The plan's centre must stay ``safety_radius`` from each neighbour's predicted centre and
-    outside each circular obstacle (its radius plus ``safety_radius / 2``); violations are
+    The plan's centre must stay ``safety_radius`` (plus ``margin``) from each neighbour's
+    predicted centre and outside each circular obstacle (its radius plus
+    ``safety_radius / 2``, plus ``margin``); violations are
     penalised in the cost at every quadrature instant with ``weight * violation^2`` (a soft
     constraint, so the problem stays feasible), and reported by the simulator.
 
@@ -123,12 +124,15 @@ class Avoidance:
         weight: Penalty weight of a violation (per m^2 s).
         n_neighbors: Neighbour slots in the problem (unused slots are parked far away).
         n_obstacles: Obstacle slots in the problem.
+        margin: Extra distance (m) the plans keep beyond those clearances, so that the
+            small violations a soft constraint allows stay outside the true limits.
     """
 
     safety_radius: float = 0.3
     weight: float = 1000.0
     n_neighbors: int = 4
     n_obstacles: int = 0
+    margin: float = 0.05
 
     #: Where an unused neighbour or obstacle slot is parked (m).
     far = 1.0e6
@@ -366,11 +370,12 @@ class MPCProblem:
         for j in range(self.n_nb):
             dx, dy = c[0] - neighbors[2 * j], c[1] - neighbors[2 * j + 1]
             dist = ca.sqrt(dx * dx + dy * dy + 1e-12)
-            out.append(scale * ca.fmax(0, av.safety_radius - dist))
+            out.append(scale * ca.fmax(0, av.safety_radius + av.margin - dist))
         for j in range(self.n_ob):
             dx, dy = c[0] - obstacles[3 * j], c[1] - obstacles[3 * j + 1]
             dist = ca.sqrt(dx * dx + dy * dy + 1e-12)
-            out.append(scale * ca.fmax(0, obstacles[3 * j + 2] + 0.5 * av.safety_radius - dist))
+            need = obstacles[3 * j + 2] + 0.5 * av.safety_radius + av.margin
+            out.append(scale * ca.fmax(0, need - dist))
         return ca.vertcat(*out) if out else ca.SX(0, 1)
 
     def _build_sqp_functions(self) -> None:

@@ -78,6 +78,7 @@ def simulate_team(
     name: str = "",
     stage_weights: ArrayLike | None = None,
     progress: Callable[[int, int], None] | None = None,
+    safety_radius: float | None = None,
 ) -> SimResult:
     """Run a formation in closed loop; a failed or interrupted run returns what it computed.
 
@@ -93,6 +94,7 @@ def simulate_team(
         name: Scenario name for the record.
         stage_weights: Diagonal of ``P`` (per link) for the closed-loop cost.
         progress: Called as ``progress(k, n_steps)`` after each step.
+        safety_radius: Recorded with the run (for figures and checks).
     """
     names = list(graph.names)
     n = len(names)
@@ -167,4 +169,8 @@ def simulate_team(
         controller=getattr(controller, "name", type(controller).__name__),
         stage_weights=[] if stage_weights is None else [float(x) for x in np.ravel(stage_weights)],
         state_followers=owners,
+        links=[{"follower": lk.follower, "refs": list(lk.refs), "kind": lk.kind,
+                "desired": [float(x) for x in lk.desired]} for lk in graph.links],
+        obstacles=obst.tolist(),
+        safety_radius=safety_radius,
     )
