@@ -89,7 +89,8 @@ class TeamMPC:
     """One :class:`FormationMPC` per follower of a formation graph.
 
     Followers of one link kind share one compiled problem (the desired pattern is a
-    parameter), so a formation of 50 costs two problem builds at most.
+    parameter), so a formation of 50 costs two problem builds at most; each has its own
+    solver, so its result never depends on the others' calls.
 
     Args:
         graph: The formation graph.
@@ -121,20 +122,23 @@ class TeamMPC:
             raise ValueError("avoidance.n_obstacles: fewer slots than obstacles")
         self.avoidance = avoidance
         self.names = graph.names
-        shared: dict[str, tuple[MPCProblem, Any]] = {}
+        shared: dict[str, MPCProblem] = {}
         self.controllers: dict[str, FormationMPC] = {}
         for lk in graph.links:
             model = (LPsiModel if lk.kind == "l-psi" else DistanceDistanceModel)(
                 robot.d, lk.desired
             )
             if lk.kind not in shared:
-                prob = MPCProblem(model, robot, settings, compile=compile, avoidance=avoidance)
-                shared[lk.kind] = (prob, make_solver(prob))
-            prob, solver = shared[lk.kind]
+                shared[lk.kind] = MPCProblem(
+                    model, robot, settings, compile=compile, avoidance=avoidance
+                )
+            prob = shared[lk.kind]
+            # Each follower has a solver of its own: qpOASES keeps state between calls, so a
+            # shared one would make a robot's result depend on who solved before it.
             self.controllers[lk.follower] = FormationMPC(
-                model, robot, settings, solver=solver, problem=prob
+                model, robot, settings, solver=make_solver(prob), problem=prob
             )
-        self.problems = {k: v[0] for k, v in shared.items()}
+        self.problems = dict(shared)
         self.N = settings.n_intervals
         self.dt = settings.horizon / self.N
 
