@@ -145,7 +145,7 @@ def test_robustness_command(tmp_path, capsys):
     assert main(["robustness", str(short), "--out", str(tmp_path / "rob"), "--quiet"]) == 0
     rows = json.loads((tmp_path / "rob" / "robustness.json").read_text())
     assert rows[0]["case"] == "clean"
-    assert len(rows) == 7
+    assert len(rows) == 8
     assert all(r["within_limits"] for r in rows)
     clean, noisy = rows[0], rows[1]
     assert noisy["last10_l"] > clean["last10_l"]  # noise shows in the steady state

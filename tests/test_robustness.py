@@ -73,3 +73,25 @@ def test_unknown_future_and_lost_messages_still_form_the_pattern():
         res = run("paper-fig5", dist)
         last = np.abs(res.errors[res.times >= res.times[-1] - 10.0])
         assert last[:, 0].max() < L_TOL and last[:, 1].max() < PSI_TOL
+
+
+def test_known_input_delay_is_compensated():
+    sc = load_scenario("paper-fig2")
+    model = build_model(sc)
+    tails = {}
+    for comp in (0, 1):
+        ctrl = build_controller(sc, model=model, input_delay=comp)
+        res = closed_loop(
+            model=model,
+            robot=sc.robot_spec(),
+            leader=sc.build_leader(),
+            initial_poses=sc.initial_poses,
+            duration=sc.duration,
+            step=0.2,
+            controller=ctrl,
+            disturbances=Disturbances(input_delay=1),
+        )
+        tails[comp] = np.abs(res.errors[res.times >= 30.0]).max()
+    # Measured: 0.24 uncompensated; 7e-15 when the MPC predicts through the delay.
+    assert tails[0] > 0.1
+    assert tails[1] < 1e-9

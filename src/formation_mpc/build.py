@@ -39,6 +39,7 @@ def build_settings(scenario: Any, **overrides: Any) -> MPCSettings:
         "solver": str(getattr(m, "solver", "sqp")),
         "max_solve_time": getattr(m, "max_solve_time", None),
         "warm_start": str(getattr(m, "warm_start", "best")),
+        "input_delay": int(getattr(m, "input_delay", 0) or 0),
     }
     values.update(overrides)
     return MPCSettings(**values)

@@ -20,16 +20,18 @@ ROBUSTNESS_CASES: tuple[tuple[str, dict[str, Any]], ...] = (
     ("pose noise 1 cm, 0.01 rad", {"pose_noise": (0.01, 0.01)}),
     ("actuator noise 0.02 m/s, 0.05 rad/s", {"actuator_noise": (0.02, 0.05)}),
     ("input delay 1 step", {"input_delay": 1}),
+    ("input delay 1 step, compensated (mpc.input_delay: 1)", {"input_delay": 1, "_compensate": 1}),
     ("leader future unknown (v, w held)", {"leader_preview": "hold"}),
     ("20% of leader messages lost", {"leader_loss": 0.2}),
     (
-        "all of the above",
+        "all of the above (delay compensated)",
         {
             "pose_noise": (0.01, 0.01),
             "actuator_noise": (0.02, 0.05),
             "input_delay": 1,
             "leader_preview": "hold",
             "leader_loss": 0.2,
+            "_compensate": 1,
         },
     ),
 )
@@ -70,7 +72,9 @@ def robustness_table(
 
     model = build_model(scenario)
     rows = []
-    for label, kw in ROBUSTNESS_CASES:
+    for label, case in ROBUSTNESS_CASES:
+        kw = {k: v for k, v in case.items() if not k.startswith("_")}
+        overrides = {"input_delay": case["_compensate"]} if "_compensate" in case else {}
         res = closed_loop(
             model=model,
             robot=scenario.robot_spec(),
@@ -78,7 +82,7 @@ def robustness_table(
             initial_poses=scenario.initial_poses,
             duration=scenario.duration,
             step=scenario.mpc.step,
-            controller=build_controller(scenario, controller, model=model),
+            controller=build_controller(scenario, controller, model=model, **overrides),
             name=scenario.name,
             follower_names=scenario.follower_names,
             stage_weights=scenario.mpc.P,

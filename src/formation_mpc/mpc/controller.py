@@ -24,6 +24,7 @@ terminal controller at the current state, and a stop (``v = 0, w = 0``).
 from __future__ import annotations
 
 import time
+from collections import deque
 from dataclasses import dataclass, field
 from typing import Any, Protocol
 
@@ -35,7 +36,7 @@ from formation_mpc.formations.base import FormationModel
 from formation_mpc.leaders.base import LeaderTrack
 from formation_mpc.mpc.problem import Avoidance, MPCProblem, MPCSettings
 from formation_mpc.mpc.sqp import SolveResult, make_solver
-from formation_mpc.robot import RobotSpec
+from formation_mpc.robot import RobotSpec, arc_step
 
 __all__ = ["BEST_START_FACTOR", "REGION_FALLBACK_TOL", "FormationMPC", "LeaderPreview", "StepInfo"]
 
@@ -154,6 +155,8 @@ class FormationMPC:
         #: expected to do next, for robots that follow it.
         self.published = np.zeros((self.problem.N, self.model.n_followers, 2))
         self.last_result: SolveResult | None = None
+        nf = self.model.n_followers
+        self._in_flight = deque(np.zeros((nf, 2)) for _ in range(int(self.settings.input_delay)))
 
     @property
     def guess(self) -> NDArray[np.float64]:
@@ -179,9 +182,18 @@ class FormationMPC:
             The commands ``(n_followers, 2)``, within the robot's limits, and diagnostics.
         """
         t_start = time.perf_counter()
-        track = leader.sample(self.preview_times(t))
         poses_arr = np.asarray(poses, dtype=float).reshape(self.model.n_followers, 3)
-        return self.step_with_track(poses_arr, track, t_start)
+        if self._in_flight:
+            # Commands already sent act first: plan from the poses they lead to.
+            for cmd in self._in_flight:
+                poses_arr = arc_step(poses_arr, cmd, self.problem.dt)
+            t = t + len(self._in_flight) * self.problem.dt
+        track = leader.sample(self.preview_times(t))
+        command, info = self.step_with_track(poses_arr, track, t_start)
+        if self._in_flight:
+            self._in_flight.popleft()
+            self._in_flight.append(command.copy())
+        return command, info
 
     def step_with_track(
         self,

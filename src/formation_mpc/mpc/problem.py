@@ -53,6 +53,9 @@ class MPCSettings:
             (default): also roll out the feed-forward law ``G^-1 (F u_ref + K z)`` from the
             measured state and start from whichever of the two has the lower merit (cost
             plus penalised terminal-region violation).
+        input_delay: Whole steps between a command and its execution on the robots. With a
+            delay, :meth:`FormationMPC.step` predicts the poses at the time its command will
+            act, from the commands already sent, and plans from there.
         max_solve_time: Optional per-step time budget (s).
     """
 
@@ -66,6 +69,7 @@ class MPCSettings:
     solver: str = "sqp"
     max_solve_time: float | None = None
     warm_start: str = "best"
+    input_delay: int = 0
 
     @property
     def n_intervals(self) -> int:
@@ -94,6 +98,10 @@ class MPCSettings:
                 raise ConfigurationError(f"mpc.{name}", f"needs {nz} values, got {len(vals)}")
         if self.solver not in ("sqp", "ipopt"):
             raise ConfigurationError("mpc.solver", f"must be 'sqp' or 'ipopt', got {self.solver!r}")
+        if int(self.input_delay) != self.input_delay or self.input_delay < 0:
+            raise ConfigurationError(
+                "mpc.input_delay", f"must be a whole number of steps >= 0, got {self.input_delay}"
+            )
         if self.warm_start not in ("paper", "best"):
             raise ConfigurationError(
                 "mpc.warm_start", f"must be 'paper' or 'best', got {self.warm_start!r}"
