@@ -14,6 +14,9 @@ __all__ = ["FOLLOWER_STATES", "THRESHOLDS", "closed_loop_cost", "compute_metrics
 #: Settling thresholds of the MPC issue: |l~| < 0.02 m, |psi~| < 0.05 rad.
 THRESHOLDS = (0.02, 0.05)
 
+#: How long (s) the errors must have stayed inside the thresholds to count as settled.
+SETTLE_HOLD = 10.0
+
 #: Which formation states belong to which follower, per model.
 FOLLOWER_STATES = {"l-psi": ((0, 1),), "l-l": ((0, 1), (2, 3))}
 
@@ -23,14 +26,24 @@ def _thresholds(angle_states: list[bool], idx: tuple[int, ...]) -> NDArray[np.fl
 
 
 def settling_time(
-    times: NDArray[np.float64], errors: NDArray[np.float64], thresholds: NDArray[np.float64]
+    times: NDArray[np.float64],
+    errors: NDArray[np.float64],
+    thresholds: NDArray[np.float64],
+    hold: float = SETTLE_HOLD,
 ) -> float | None:
-    """First time after which every ``|error| < threshold`` up to the end (``None`` if never)."""
+    """First time after which every ``|error| < threshold`` up to the end.
+
+    ``None`` if the errors are not inside at the end, or have been inside for less than
+    ``hold`` seconds (or the whole run, if it is shorter): a formation that only enters the
+    band in the last instants has not settled.
+    """
     inside = np.all(np.abs(errors) < thresholds[None, :], axis=1)
     if not inside[-1]:
         return None
     outside = np.nonzero(~inside)[0]
     k = 0 if outside.size == 0 else int(outside[-1]) + 1
+    if times[-1] - times[k] < min(hold, times[-1] - times[0]):
+        return None
     return float(times[k])
 
 
