@@ -1,7 +1,7 @@
 """The ``formation-mpc`` command.
 
-Subcommands: ``list``, ``validate``, ``run``, ``plot``, ``robustness`` and
-``paper``. Errors in a scenario
+Subcommands: ``list``, ``validate``, ``run``, ``plot``, ``animate``, ``robustness``
+and ``paper``. Errors in a scenario
 print one line per problem (file, field, what is wrong) and exit with status 2; a run that
 fails midway still writes what it computed and exits with status 1.
 """
@@ -123,6 +123,24 @@ def _cmd_plot(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def _cmd_animate(args: argparse.Namespace) -> int:
+    from formation_mpc.animate import animate_result
+    from formation_mpc.output import load_result
+
+    res = load_result(args.results_dir)
+    default = "animation.mp4" if args.mp4 else "animation.gif"
+    out = Path(args.out) if args.out else Path(args.results_dir) / default
+    if args.mp4 and out.suffix.lower() != ".mp4":
+        out = out.with_suffix(".mp4")
+    try:
+        animate_result(res, out, fps=args.fps, speedup=args.speedup, trail=args.trail)
+    except RuntimeError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return EXIT_FAILED
+    print(f"wrote {out}")
+    return EXIT_OK
+
+
 def _cmd_paper(args: argparse.Namespace) -> int:
     from formation_mpc.reproduce import reproduce_paper
 
@@ -186,6 +204,15 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("results_dir", metavar="RESULTS_DIR")
     s.add_argument("--out", help="PNG path (default RESULTS_DIR/figure.png)")
     s.set_defaults(func=_cmd_plot)
+
+    s = sub.add_parser("animate", help="animate a results folder as a GIF (or MP4 with ffmpeg)")
+    s.add_argument("results_dir", metavar="RESULTS_DIR")
+    s.add_argument("--out", help="output file (default RESULTS_DIR/animation.gif, or .mp4)")
+    s.add_argument("--fps", type=float, default=10, help="frames per second (default 10)")
+    s.add_argument("--speedup", type=float, default=None, help="playback speed vs real time")
+    s.add_argument("--trail", type=float, default=None, help="seconds of trail (default: all)")
+    s.add_argument("--mp4", action="store_true", help="write an MP4 through ffmpeg")
+    s.set_defaults(func=_cmd_animate)
 
     s = sub.add_parser("robustness", help="formation error under noise, delay and leader loss")
     s.add_argument("scenario", metavar="SCENARIO", help="a registered name or a YAML path")
