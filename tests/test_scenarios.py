@@ -242,8 +242,8 @@ def test_optional_controller_keys() -> None:
 # --------------------------------------------------------------------------- registry
 def test_registered_names_and_listing() -> None:
     names = [f"paper-fig{i}" for i in range(2, 10)]
-    assert registered_names() == names
-    listing = list_scenarios()
+    assert [n for n in registered_names() if n.startswith("paper-fig")] == names
+    listing = [(n, d) for n, d in list_scenarios() if n.startswith("paper-fig")]
     assert [name for name, _ in listing] == names
     for name, description in listing:
         fig = name.removeprefix("paper-fig")
@@ -406,7 +406,7 @@ def test_constants_are_immutable_and_match_models() -> None:
     assert dict(N_FOLLOWERS) == {"l-psi": 1, "l-l": 2}
     for name, cls in MODELS.items():
         assert STATE_NAMES[name] == tuple(cls.state_names)
-    assert set(get_args(Scenario.model_fields["model"].annotation)) == set(MODELS)
+    assert set(get_args(Scenario.model_fields["model"].annotation)) == set(MODELS) | {"team"}
 
 
 def test_replace_gives_a_new_validated_scenario() -> None:

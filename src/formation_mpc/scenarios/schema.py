@@ -4,7 +4,7 @@ A scenario file is a YAML mapping::
 
     name: paper-fig2
     description: l-psi control, circle leader, follower starts at (1, -0.8, pi/2)
-    model: l-psi            # l-psi | l-l
+    model: l-psi            # l-psi | l-l | team
     duration: 40.0          # simulated seconds
     robot: {d: 0.1, v_max: 0.8, w_max: pi/2}   # v_min is 0
     leader: {path: circle, center: [0, 0], radius: 0.8, rate: 0.5, phase: 0}
@@ -21,6 +21,32 @@ A scenario file is a YAML mapping::
       leader_preview: exact # exact | hold (the leader's current v, w held over the horizon)
       leader_loss: 0.0      # probability in [0, 1) that the leader's message is lost
 
+A ``team`` scenario is a formation graph of any size, one MPC per follower. Each follower
+carries its own link, and ``formation`` is not used (the desired values sit on the links)::
+
+    model: team
+    followers:              # a robot followed is `leader` (the virtual leader) or a follower
+      - {name: a, pose: [-1, 0.5, 0], leader: leader, l: 0.5, psi: 3*pi/4}   # l-psi link
+      - {name: b, pose: [-1, -0.5, 0], leader: leader, l: 0.5, psi: -3*pi/4}
+      - {name: c, pose: [-1.6, 0, 0], leaders: [a, b], l: [0.6, 0.6]}       # l-l link
+    safety_radius: 0.3      # optional (m): collision avoidance between robots' centres
+    avoidance_weight: 1000  # optional, > 0; default 1000
+    obstacles:              # optional: circles the robots keep out of
+      - {center: [0, 1.3], radius: 0.6}
+    mpc: {..., P: [0.5, 0.5], S: [1, 1], K: [0.8, 0.8]}   # 2 weights, alike for every link
+
+or, in place of ``followers``, a named pattern (followers ``f1`` ... ``fn``, starting in
+their slots around the leader's pose at ``t = 0``, shifted and jittered; see
+:mod:`formation_mpc.team.patterns`)::
+
+    pattern: {type: wedge, n: 10, spacing: 0.5, start_offset: [-1, 0], jitter: 0, seed: 0}
+    # type: column | line | wedge | diamond (n a multiple of 3) | circle-around
+
+The links must form a graph rooted at the leader (no cycles, no unknown robots, nobody
+following itself), every l-l link must be placeable in the formation's steady state (every
+robot heading as the leader; its two circles meet and do not just touch), no two slots may
+coincide, and with ``safety_radius`` no two slots may be closer than it.
+
 Every number may be written as an expression (``pi/2``, ``0.5*sqrt(2)``; see
 :func:`~formation_mpc.scenarios.expr.parse_number`). Validation collects every problem it
 finds and raises one :class:`~formation_mpc.errors.ScenarioError` whose ``problems`` name each
@@ -34,7 +60,9 @@ Beyond each field's type and range, the whole scenario is checked before anythin
 - an l-l pattern is geometrically possible, and ``G`` is not singular at its steady state
   (every robot heading as the leader);
 - no two followers (hand points or centres), and no follower's hand point and the leader,
-  start within :data:`MIN_START_SEPARATION` of each other;
+  start within :data:`MIN_START_SEPARATION` of each other (team: the hand point and the
+  leader only for followers linked to the leader), and no follower's centre starts inside an
+  obstacle;
 - ``disturbances.input_delay`` is shorter than the run, and the run has at most
   :data:`MAX_RUN_STEPS` control steps.
 
@@ -80,21 +108,28 @@ from formation_mpc.scenarios.expr import parse_number
 if TYPE_CHECKING:
     from formation_mpc.formations import FormationModel
     from formation_mpc.leaders import Leader
+    from formation_mpc.team.feasibility import FeasibilityWarning
+    from formation_mpc.team.graph import FormationGraph, Link
 
 __all__ = [
+    "DEFAULT_AVOIDANCE_WEIGHT",
     "FOLLOWER_ROLES",
     "LEADER_MODELS",
     "LEADER_PATHS",
     "LEADER_PREVIEWS",
+    "LINK_KINDS",
     "MAX_RUN_STEPS",
+    "MAX_TEAM_SIZE",
     "MIN_LEADER_SPEED",
     "MIN_START_SEPARATION",
     "MODEL_NAMES",
     "N_FOLLOWERS",
     "N_STATES",
+    "PATTERN_TYPES",
     "SINGULARITY_TOLERANCE",
     "SOLVERS",
     "STATE_NAMES",
+    "TEAM_MODEL",
     "CircleLeader",
     "CsvLeader",
     "DisturbancesConfig",
@@ -103,6 +138,8 @@ __all__ = [
     "LemniscateLeader",
     "LineLeader",
     "MpcConfig",
+    "ObstacleConfig",
+    "PatternConfig",
     "RobotConfig",
     "Scenario",
     "SinusoidLeader",
@@ -111,8 +148,9 @@ __all__ = [
     "validate_scenario",
 ]
 
-#: Formation models a scenario may name.
-MODEL_NAMES: tuple[str, ...] = tuple(MODELS)
+#: Formation models a scenario may name: those of :data:`formation_mpc.formations.MODELS`,
+#: and ``team`` (a formation graph of any size, one MPC per follower).
+MODEL_NAMES: tuple[str, ...] = (*MODELS, "team")
 #: Formation state names of each model, in the model's state order.
 STATE_NAMES: Mapping[str, tuple[str, ...]] = MappingProxyType(
     {name: tuple(cls.state_names) for name, cls in MODELS.items()}
@@ -488,16 +526,164 @@ LEADER_MODELS: Mapping[str, type[_Section]] = MappingProxyType(
 LEADER_PATHS: tuple[str, ...] = tuple(LEADER_MODELS)
 
 
+def _distances(value: object) -> object:
+    """``l`` of a link: one distance (an l-psi link) or a list of two (an l-l link)."""
+    if isinstance(value, list | tuple):
+        if len(value) != 2:
+            raise ValueError(
+                "must be one distance (an l-psi link, with leader and psi) or a list of 2 "
+                f"distances [l_a, l_b] (an l-l link, with leaders), got a list of {len(value)}"
+            )
+        return tuple(value)
+    number = parse_number(value)
+    if not number > 0:
+        raise ValueError(f"must be > 0 m, got {_fmt(number)}")
+    return (number,)
+
+
+def _robot_names(value: object) -> object:
+    """``leaders`` of an l-l link: a list of two robot names."""
+    _sequence(value)
+    assert isinstance(value, list | tuple)
+    if len(value) != 2:
+        raise ValueError(
+            f"must be a list of 2 robot names [a, b] (an l-l link keeps a distance to each), "
+            f"got {len(value)}"
+        )
+    return value
+
+
+#: A robot a link follows: ``leader`` (the virtual leader) or a follower's name.
+RobotName = Annotated[
+    str,
+    AfterValidator(
+        _name(
+            _FOLLOWER_NAME_PATTERN,
+            "must be 'leader' (the virtual leader) or a follower's name (1-32 letters, digits "
+            "or '_', starting with a letter)",
+        )
+    ),
+]
+#: ``(l,)`` of an l-psi link or ``(l_a, l_b)`` of an l-l link (m, each > 0).
+LinkDistances = Annotated[tuple[Metres, ...], BeforeValidator(_distances)]
+#: Link kinds a team follower may have.
+LINK_KINDS: tuple[str, ...] = ("l-psi", "l-l")
+_LINK_KEYS = ("leader", "leaders", "l", "psi")
+
+
 class FollowerConfig(_Section):
     """One follower (an item of ``followers``).
+
+    In models ``l-psi`` and ``l-l`` a follower is a name and a pose; the pattern sits in
+    ``formation``. In model ``team`` each follower also carries its link: an l-psi link
+    ``{leader: <robot>, l: <m>, psi: <rad>}`` or an l-l link ``{leaders: [<a>, <b>],
+    l: [<l_a>, <l_b>]}``, a robot being ``leader`` (the virtual leader) or another
+    follower's name.
 
     Attributes:
         name: Short name (letters, digits, ``_``), unique among the followers.
         pose: Initial pose ``[x, y, theta]`` (m, m, rad); followers start at rest.
+        leader: (team, l-psi link) The robot followed.
+        leaders: (team, l-l link) The two robots followed.
+        l: (team) Distance(s) from the followed robots' centres to this follower's hand
+            point (m, > 0): one for an l-psi link, ``[l_a, l_b]`` for an l-l link.
+        psi: (team, l-psi link) Bearing of the hand point in the followed robot's frame
+            (rad), counter-clockwise from its heading; ``pi`` is straight behind.
     """
 
     name: FollowerName
     pose: Pose
+    leader: RobotName | None = None
+    leaders: Annotated[tuple[RobotName, ...], BeforeValidator(_robot_names)] | None = None
+    l: LinkDistances | None = None
+    psi: Number | None = None
+
+    @model_validator(mode="after")
+    def _link_shape(self) -> FollowerConfig:
+        problems: list[tuple[str, str]] = []
+        if self.leader is not None and self.leaders is not None:
+            problems.append(
+                (
+                    "leaders",
+                    "give leader (an l-psi link, with l and psi) or leaders (an l-l link, with "
+                    "l: [l_a, l_b]), not both",
+                )
+            )
+        elif self.leader is not None:
+            if self.l is None:
+                problems.append(("l", "missing required key (an l-psi link needs l and psi)"))
+            elif len(self.l) != 1:
+                problems.append(
+                    (
+                        "l",
+                        "an l-psi link (leader: ...) keeps one distance l; a list of 2 distances "
+                        "belongs to an l-l link (leaders: [a, b])",
+                    )
+                )
+            if self.psi is None:
+                problems.append(("psi", "missing required key (an l-psi link needs l and psi)"))
+        elif self.leaders is not None:
+            if self.l is None:
+                problems.append(("l", "missing required key (an l-l link needs l: [l_a, l_b])"))
+            elif len(self.l) != 2:
+                problems.append(
+                    (
+                        "l",
+                        "an l-l link (leaders: [a, b]) keeps 2 distances, l: [l_a, l_b]; got one",
+                    )
+                )
+            if self.psi is not None:
+                problems.append(
+                    (
+                        "psi",
+                        "an l-l link has no bearing (its two distances fix the place); psi "
+                        "belongs to an l-psi link (leader: ...)",
+                    )
+                )
+        else:
+            for key in ("l", "psi"):
+                if getattr(self, key) is not None:
+                    problems.append(
+                        (
+                            key,
+                            f"{key} belongs to a link: name the robot followed with leader "
+                            "(an l-psi link) or leaders (an l-l link)",
+                        )
+                    )
+        if problems:
+            raise _problems(problems)
+        return self
+
+    @property
+    def link_kind(self) -> str | None:
+        """``"l-psi"``, ``"l-l"``, or ``None`` for a follower without a link."""
+        if self.leader is not None:
+            return "l-psi"
+        if self.leaders is not None:
+            return "l-l"
+        return None
+
+    @property
+    def refs(self) -> tuple[str, ...]:
+        """The robots this follower's link follows (empty without a link)."""
+        if self.leader is not None:
+            return (self.leader,)
+        return tuple(self.leaders or ())
+
+    @property
+    def link_key(self) -> str:
+        """The key naming the followed robot(s): ``leader`` or ``leaders``."""
+        return "leaders" if self.leaders is not None else "leader"
+
+    def to_link(self) -> Link:
+        """The :class:`~formation_mpc.team.Link` of a team follower."""
+        from formation_mpc.team.graph import Link
+
+        kind = self.link_kind
+        if kind is None or self.l is None:
+            raise ValueError(f"follower {self.name!r} has no link")
+        desired = (self.l[0], float(self.psi or 0.0)) if kind == "l-psi" else tuple(self.l)
+        return Link(self.name, self.refs, kind, desired)
 
 
 class FormationConfig(_Section):
@@ -690,6 +876,71 @@ class DisturbancesConfig(_Section):
 def _none_is_empty(value: object) -> object:
     """``disturbances:`` with nothing under it (YAML null) means no disturbances."""
     return {} if value is None else value
+
+
+#: Names of the patterns ``pattern.type`` may give (those of
+#: :func:`formation_mpc.team.patterns.make_pattern`).
+PATTERN_TYPES: tuple[str, ...] = ("column", "line", "wedge", "diamond", "circle-around")
+#: Most followers a team may have; more is surely a typo.
+MAX_TEAM_SIZE = 1000
+
+
+class PatternConfig(_Section):
+    """A named formation pattern (``pattern``, model ``team``), in place of ``followers``.
+
+    The followers are named ``f1`` ... ``fn``; see :mod:`formation_mpc.team.patterns` for the
+    links of each type. They start in their slots of the pattern around the leader's pose at
+    ``t = 0`` (every robot heading as the leader), shifted by ``start_offset`` and jittered.
+
+    Attributes:
+        type: ``column``, ``line``, ``wedge``, ``diamond`` or ``circle-around``.
+        n: Number of followers, 1 ... :data:`MAX_TEAM_SIZE` (``diamond``: a multiple of 3).
+        spacing: Spacing between neighbours (m), > 0.
+        start_offset: Shift ``[dx, dy]`` of every start pose from its slot, in the leader's
+            frame at ``t = 0`` (m; ``dx`` ahead, ``dy`` to the left); default ``[-1, 0]``.
+        jitter: Standard deviation (m) of normal noise added to each start position
+            (each axis), >= 0; default 0.
+        seed: Seed of that noise (``numpy.random.default_rng``), an integer >= 0; default 0.
+    """
+
+    type: Literal["column", "line", "wedge", "diamond", "circle-around"]
+    n: PositiveCount
+    spacing: Metres
+    start_offset: Point = (-1.0, 0.0)
+    jitter: Annotated[
+        float,
+        BeforeValidator(_number),
+        AfterValidator(_non_negative_in("m", "a standard deviation")),
+    ] = 0.0
+    seed: Annotated[int, BeforeValidator(_seed)] = 0
+
+    @model_validator(mode="after")
+    def _pattern_exists(self) -> PatternConfig:
+        if self.n > MAX_TEAM_SIZE:
+            raise _problems([("n", f"at most {MAX_TEAM_SIZE} followers, got {self.n}")])
+        if self.type == "diamond" and self.n % 3:
+            raise _problems(
+                [
+                    (
+                        "n",
+                        "a diamond pattern groups its robots in threes (left, right, back); n "
+                        f"must be a multiple of 3 (3, 6, 9, ...), got {self.n}",
+                    )
+                ]
+            )
+        return self
+
+
+class ObstacleConfig(_Section):
+    """A circular obstacle (an item of ``obstacles``, model ``team``).
+
+    Attributes:
+        center: Centre ``[x, y]`` (m).
+        radius: Radius (m), > 0.
+    """
+
+    center: Point
+    radius: Metres
 
 
 # --------------------------------------------------------------------------- scenario
@@ -957,6 +1208,365 @@ def _ll_pattern_checks(formation: FormationConfig, d: float) -> list[tuple[str, 
     return []
 
 
+# --------------------------------------------------------------------------- team checks
+#: The model of a formation graph of any size (links on the followers, or a pattern).
+TEAM_MODEL = "team"
+#: Most start-position problems listed for one team (the rest are counted).
+_MAX_LISTED = 10
+
+
+def _sequence_or_none(value: object) -> object:
+    return value if value is None else _sequence(value)
+
+
+def _hands(poses: NDArray[np.float64], d: float) -> NDArray[np.float64]:
+    th = poses[:, 2]
+    return np.column_stack([poses[:, 0] + d * np.cos(th), poses[:, 1] + d * np.sin(th)])
+
+
+_POINT_PAIRS = (
+    ("hand point", "hand point"),
+    ("centre", "centre"),
+    ("hand point", "centre"),
+    ("centre", "hand point"),
+)
+
+
+def _overlaps(
+    poses: NDArray[np.float64], d: float, limit: float
+) -> list[tuple[int, int, str, str, float]]:
+    """``(i, j, what_i, what_j, gap)``, ``j < i``: robots whose points are within ``limit``.
+
+    For each robot ``i`` the first robot ``j`` it is too close to, and the first pair of points
+    (hand points, centres, hand point and centre, centre and hand point) that is.
+    """
+    n = len(poses)
+    if n < 2:
+        return []
+    points = {"hand point": _hands(poses, d), "centre": poses[:, :2]}
+    gaps = []
+    for what_i, what_j in _POINT_PAIRS:
+        a, b = points[what_i], points[what_j]
+        gaps.append(np.hypot(a[:, None, 0] - b[None, :, 0], a[:, None, 1] - b[None, :, 1]))
+    close = np.zeros((n, n), dtype=bool)
+    for gap in gaps:
+        close |= gap < limit
+    close &= np.tril(np.ones((n, n), dtype=bool), -1)
+    found = []
+    for i in np.flatnonzero(close.any(axis=1)):
+        j = int(np.flatnonzero(close[i])[0])
+        for (what_i, what_j), gap in zip(_POINT_PAIRS, gaps, strict=True):
+            if gap[i, j] < limit:
+                found.append((int(i), j, what_i, what_j, float(gap[i, j])))
+                break
+    return found
+
+
+def _listed(problems: list[tuple[str, str]]) -> list[tuple[str, str]]:
+    """At most :data:`_MAX_LISTED` problems, the last one counting those left out."""
+    if len(problems) <= _MAX_LISTED:
+        return problems
+    field, message = problems[_MAX_LISTED - 1]
+    more = len(problems) - _MAX_LISTED
+    return [*problems[: _MAX_LISTED - 1], (field, f"{message} (and {more} more such problems)")]
+
+
+def _team_start_problems(
+    names: list[str],
+    poses: NDArray[np.float64],
+    d: float,
+    leader_linked: list[bool],
+    leader: Leader | None,
+    obstacles: tuple[ObstacleConfig, ...],
+    field: Callable[[int, str], str],
+    where: Callable[[int], str],
+) -> list[tuple[str, str]]:
+    """Team robots starting on top of each other, on the leader, or inside an obstacle.
+
+    ``field(i, kind)`` names the sub-field of robot ``i``'s problem (``kind`` one of
+    ``"pair"``, ``"leader"``, ``"obstacle"``); ``where(j)`` says where robot ``j`` is given.
+    """
+    limit = MIN_START_SEPARATION
+    problems: list[tuple[str, str]] = []
+    for i, j, what_i, what_j, gap in _overlaps(poses, d, limit):
+        problems.append(
+            (
+                field(i, "pair"),
+                f"{names[i]}'s {what_i} starts {gap:.4f} m from {names[j]}'s {what_j}"
+                f"{where(j)}; robots must start apart (> {limit:g} m between hand points and "
+                "centres)",
+            )
+        )
+    hands = _hands(poses, d)
+    if leader is not None:
+        with np.errstate(all="ignore"):
+            start = leader.state(0.0)
+        gaps = np.hypot(hands[:, 0] - start.x, hands[:, 1] - start.y)
+        for i in np.flatnonzero((gaps < limit) & np.asarray(leader_linked, dtype=bool)):
+            problems.append(
+                (
+                    field(int(i), "leader"),
+                    f"{names[i]}'s hand point starts {gaps[i]:.4f} m from the leader's position "
+                    f"({start.x:.4g}, {start.y:.4g}) at t = 0; its separation from the leader "
+                    f"would be 0 and G undefined; start it > {limit:g} m away",
+                )
+            )
+    for k, obstacle in enumerate(obstacles):
+        (cx, cy), radius = obstacle.center, obstacle.radius
+        gaps = np.hypot(poses[:, 0] - cx, poses[:, 1] - cy)
+        for i in np.flatnonzero(gaps < radius):
+            problems.append(
+                (
+                    field(int(i), "obstacle"),
+                    f"{names[i]}'s centre starts inside obstacles[{k}] ({gaps[i]:.4g} m from its "
+                    f"centre ({_fmt(cx)}, {_fmt(cy)}), radius {_fmt(radius)} m); robots must "
+                    "start outside every obstacle",
+                )
+            )
+    return _listed(problems)
+
+
+def _cycles(refs: dict[str, tuple[str, ...]]) -> list[list[str]]:
+    """The cycles of the follow relation (each once, as a path ``a -> b -> ... -> a``)."""
+    state: dict[str, int] = {}
+    cycles: list[list[str]] = []
+    seen: set[frozenset[str]] = set()
+    for root in refs:
+        if state.get(root):
+            continue
+        stack: list[tuple[str, int]] = [(root, 0)]
+        path: list[str] = []
+        while stack:
+            node, k = stack.pop()
+            if k == 0:
+                state[node] = 1
+                path.append(node)
+            nexts = [r for r in refs.get(node, ()) if r in refs]
+            if k < len(nexts):
+                stack.append((node, k + 1))
+                nxt = nexts[k]
+                if state.get(nxt) == 1:
+                    cycle = path[path.index(nxt) :]
+                    key = frozenset(cycle)
+                    if key not in seen:
+                        seen.add(key)
+                        cycles.append([*cycle, nxt])
+                elif not state.get(nxt):
+                    stack.append((nxt, 0))
+            else:
+                state[node] = 2
+                path.pop()
+    return cycles
+
+
+def _graph_problems(followers: tuple[FollowerConfig, ...]) -> list[tuple[str, str]]:
+    """Links naming unknown robots, themselves, the same robot twice, or forming a cycle."""
+    from formation_mpc.team.graph import LEADER
+
+    names = [f.name for f in followers]
+    index = {name: i for i, name in reversed(list(enumerate(names)))}
+    known = [LEADER, *names]
+    problems: list[tuple[str, str]] = []
+    for i, f in enumerate(followers):
+        key = f"[{i}].{f.link_key}"
+        if f.name == LEADER:
+            problems.append(
+                (
+                    f"[{i}].name",
+                    f"{LEADER!r} is the virtual leader's name; give the follower another name",
+                )
+            )
+        if len(set(f.refs)) != len(f.refs):
+            problems.append(
+                (
+                    key,
+                    f"the two leaders must differ, got {list(f.refs)}; an l-l link keeps "
+                    "distances to two different robots",
+                )
+            )
+        for ref in f.refs:
+            if ref == f.name and f.name != LEADER:
+                problems.append(
+                    (key, f"{f.name} cannot follow itself; name the leader or another follower")
+                )
+            elif ref not in index and ref != LEADER:
+                close = difflib.get_close_matches(ref, known, n=1, cutoff=0.6)
+                hint = f"; did you mean {close[0]!r}?" if close else ""
+                shown = ", ".join(known if len(known) <= 12 else [*known[:11], "..."])
+                problems.append((key, f"follows unknown robot {ref!r}{hint} (known: {shown})"))
+    if problems:
+        return problems
+    refs = {f.name: f.refs for f in followers}
+    for cycle in _cycles(refs):
+        first = min(cycle[:-1], key=lambda name: index[name])
+        # start the path at the first follower in the list, for a stable message
+        k = cycle.index(first)
+        path = [*cycle[k:-1], *cycle[:k], first]
+        f = followers[index[first]]
+        problems.append(
+            (
+                f"[{index[first]}].{f.link_key}",
+                "the links form a cycle (" + " -> ".join(path) + "); every follower must lead "
+                "back to the leader through the robots it follows",
+            )
+        )
+    return problems
+
+
+def _field_of(message_field: str, followers: tuple[FollowerConfig, ...]) -> str:
+    """``followers[i].<key>`` for a :class:`ConfigurationError` field ``followers.<name>...``."""
+    rest = message_field.removeprefix("followers").lstrip(".")
+    name, _, sub = rest.partition(".")
+    for i, f in enumerate(followers):
+        if f.name == name:
+            return f"[{i}].{sub or f.link_key}"
+    return ""
+
+
+def _closest_slots(slots: NDArray[np.float64], limit: float) -> tuple[int, int, float] | None:
+    """The closest two slot centres below ``limit``: ``(i, j, gap)``, else None."""
+    if len(slots) < 2:
+        return None
+    c = slots[:, :2]
+    gap = np.hypot(c[:, None, 0] - c[None, :, 0], c[:, None, 1] - c[None, :, 1])
+    gap[np.diag_indices(len(c))] = np.inf
+    i, j = np.unravel_index(int(np.argmin(gap)), gap.shape)
+    if gap[i, j] >= limit:
+        return None
+    return (int(max(i, j)), int(min(i, j)), float(gap[i, j]))
+
+
+def _pattern_start_poses(pattern: PatternConfig, d: float, leader: Leader) -> NDArray[np.float64]:
+    """Start poses of a pattern: its slots at the leader's pose at t = 0, shifted, jittered."""
+    from formation_mpc.team.patterns import make_pattern, pattern_slots
+
+    links = make_pattern(pattern.type, pattern.n, pattern.spacing, d)
+    with np.errstate(all="ignore"):
+        start = leader.state(0.0)
+    poses = pattern_slots(links, start.pose, d)
+    c, s = math.cos(start.theta), math.sin(start.theta)
+    dx, dy = pattern.start_offset
+    poses[:, 0] += c * dx - s * dy
+    poses[:, 1] += s * dx + c * dy
+    noise = np.random.default_rng(pattern.seed).normal(0.0, pattern.jitter, (pattern.n, 2))
+    poses[:, :2] += noise
+    return poses
+
+
+#: Weight of the soft collision-avoidance penalty when a team scenario gives none.
+DEFAULT_AVOIDANCE_WEIGHT = 1000.0
+
+
+def _duplicate_names(followers: tuple[FollowerConfig, ...]) -> list[tuple[str, str]]:
+    seen: dict[str, int] = {}
+    problems: list[tuple[str, str]] = []
+    for i, follower in enumerate(followers):
+        if follower.name in seen:
+            first = seen[follower.name]
+            problems.append(
+                (
+                    f"[{i}].name",
+                    f"duplicate follower name {follower.name!r} "
+                    f"(also followers[{first}].name); names must be unique",
+                )
+            )
+        else:
+            seen[follower.name] = i
+    return problems
+
+
+def _team_followers(
+    followers: tuple[FollowerConfig, ...] | None, info: ValidationInfo
+) -> tuple[FollowerConfig, ...] | None:
+    """Check a team's followers: their links, the graph, its steady state, the start poses."""
+    # an invalid pattern is missing from info.data; a pattern not given is there as None
+    pattern_given = "pattern" not in info.data or info.data["pattern"] is not None
+    if followers is None:
+        if pattern_given:
+            return None
+        raise _problems(
+            [
+                (
+                    "",
+                    f"missing required key: model {TEAM_MODEL} needs followers (a list of "
+                    "followers, each with its link) or pattern (a named pattern)",
+                )
+            ]
+        )
+    if pattern_given:
+        raise _problems(
+            [
+                (
+                    "",
+                    f"model {TEAM_MODEL} takes followers or pattern, not both; remove one of them",
+                )
+            ]
+        )
+    if not followers:
+        raise _problems([("", "needs at least one follower")])
+    if len(followers) > MAX_TEAM_SIZE:
+        raise _problems([("", f"at most {MAX_TEAM_SIZE} followers, got {len(followers)}")])
+    problems = [
+        (
+            f"[{i}].leader",
+            f"missing required key: in model {TEAM_MODEL} each follower names the robot it "
+            "follows: leader (an l-psi link, with l and psi) or leaders (an l-l link, with "
+            "l: [l_a, l_b])",
+        )
+        for i, f in enumerate(followers)
+        if f.link_kind is None
+    ]
+    problems += _duplicate_names(followers)
+    if problems:
+        raise _problems(problems)
+    problems = _graph_problems(followers)
+    if problems:
+        raise _problems(problems)
+    from formation_mpc.team.graph import LEADER, FormationGraph
+    from formation_mpc.team.patterns import pattern_slots
+
+    try:
+        graph = FormationGraph(tuple(f.to_link() for f in followers))
+    except ConfigurationError as exc:  # any check the graph makes beyond ours
+        raise _problems([(_field_of(exc.field, followers), exc.problem)]) from None
+    robot = info.data.get("robot")
+    if not isinstance(robot, RobotConfig):
+        return followers
+    try:
+        slots = pattern_slots(graph, (0.0, 0.0, 0.0), robot.d)
+    except ConfigurationError as exc:
+        raise _problems([(_field_of(exc.field, followers), exc.problem)]) from None
+    clash = _closest_slots(slots, MIN_START_SEPARATION)
+    if clash is not None:
+        i, j, gap = clash
+        a, b = followers[i], followers[j]
+        raise _problems(
+            [
+                (
+                    f"[{i}]",
+                    f"{a.name}'s link puts it {gap:.4f} m from {b.name} (followers[{j}]) in the "
+                    "formation's steady state (every robot heading as the leader); two robots "
+                    "cannot hold the same place; change its l or psi",
+                )
+            ]
+        )
+    leader = _build_leader_config(info.data.get("leader"))
+    poses = np.array([f.pose for f in followers], dtype=float).reshape(-1, 3)
+    problems = _team_start_problems(
+        [f.name for f in followers],
+        poses,
+        robot.d,
+        [LEADER in f.refs for f in followers],
+        leader,
+        info.data.get("obstacles") or (),
+        lambda i, kind: f"[{i}].pose",
+        lambda j: f" (followers[{j}])",
+    )
+    if problems:
+        raise _problems(problems)
+    return followers
+
+
 class Scenario(_Section):
     """A validated scenario: the model, robot, leader, followers, pattern and controller.
 
@@ -967,24 +1577,42 @@ class Scenario(_Section):
     Attributes:
         name: Scenario name (letters, digits, ``_ . -``), used for result folders.
         description: One line on what the scenario shows; default empty.
-        model: Formation model, ``"l-psi"`` or ``"l-l"``.
+        model: Formation model, ``"l-psi"``, ``"l-l"`` or ``"team"`` (a formation graph of
+            any size: every follower's link, or a named ``pattern``).
         duration: Simulated time (s), > 0.
         robot: The followers' robot.
         leader: The virtual leader's path (one of the ``*Leader`` sections, by ``path``).
-        followers: The followers in model order (l-psi: ``j``; l-l: ``j`` then ``k``).
-        formation: The desired pattern.
+        safety_radius: (team) Smallest distance between two robots' centres (m), > 0;
+            enables collision avoidance. ``None`` (default): no avoidance.
+        avoidance_weight: (team) Weight of the soft avoidance penalty, > 0; default 1000
+            (filled in for team scenarios, ``None`` for the others).
+        obstacles: (team) Circular obstacles; default none (``()`` for team scenarios,
+            ``None`` for the others).
+        pattern: (team) A named pattern, in place of ``followers``; else ``None``.
+        followers: The followers: l-psi: ``j``; l-l: ``j`` then ``k``; team: each with its
+            link, in the order given (``None`` when a pattern gives them).
+        formation: The desired pattern (l-psi and l-l; ``None`` for team, whose desired
+            values sit on the links).
         mpc: The controller.
         disturbances: Noise, delay and leader-message faults; by default none.
     """
 
     name: ScenarioName
     description: str = ""
-    model: Literal["l-psi", "l-l"]
+    model: Literal["l-psi", "l-l", "team"]
     duration: Seconds
     robot: RobotConfig
     leader: LeaderConfig
-    followers: Annotated[tuple[FollowerConfig, ...], BeforeValidator(_sequence)]
-    formation: FormationConfig
+    safety_radius: Metres | None = Field(default=None, validate_default=True)
+    avoidance_weight: PositiveNumber | None = Field(default=None, validate_default=True)
+    obstacles: Annotated[tuple[ObstacleConfig, ...] | None, BeforeValidator(_sequence_or_none)] = (
+        Field(default=None, validate_default=True)
+    )
+    pattern: PatternConfig | None = Field(default=None, validate_default=True)
+    followers: Annotated[tuple[FollowerConfig, ...] | None, BeforeValidator(_sequence_or_none)] = (
+        Field(default=None, validate_default=True)
+    )
+    formation: FormationConfig | None = Field(default=None, validate_default=True)
     mpc: MpcConfig
     disturbances: Annotated[DisturbancesConfig, BeforeValidator(_none_is_empty)] = Field(
         default_factory=DisturbancesConfig
@@ -1010,13 +1638,117 @@ class Scenario(_Section):
             raise _problems([("", message.removeprefix("leader: "))]) from None
         return leader
 
+    @field_validator("safety_radius", "avoidance_weight", "obstacles")
+    @classmethod
+    def _team_only(cls, value: Any, info: ValidationInfo) -> Any:
+        model = info.data.get("model")
+        if model == TEAM_MODEL:
+            if info.field_name == "avoidance_weight" and value is None:
+                return DEFAULT_AVOIDANCE_WEIGHT
+            if info.field_name == "obstacles" and value is None:
+                return ()
+            return value
+        if value is not None and isinstance(model, str):
+            raise _problems(
+                [
+                    (
+                        "",
+                        f"only for model {TEAM_MODEL} (collision avoidance between followers and "
+                        f"obstacles); model {model} has no such key (remove it, or use model "
+                        f"{TEAM_MODEL})",
+                    )
+                ]
+            )
+        return value
+
+    @field_validator("pattern")
+    @classmethod
+    def _pattern_fits(
+        cls, pattern: PatternConfig | None, info: ValidationInfo
+    ) -> PatternConfig | None:
+        model = info.data.get("model")
+        if pattern is None:
+            return None
+        if model != TEAM_MODEL:
+            if isinstance(model, str):
+                raise _problems(
+                    [
+                        (
+                            "",
+                            f"only for model {TEAM_MODEL} (a named pattern of any size); model "
+                            f"{model} keeps its pattern in formation",
+                        )
+                    ]
+                )
+            return pattern
+        robot = info.data.get("robot")
+        if not isinstance(robot, RobotConfig):
+            return pattern
+        from formation_mpc.team.patterns import make_pattern
+
+        try:
+            links = make_pattern(pattern.type, pattern.n, pattern.spacing, robot.d)
+        except ValueError as exc:
+            raise _problems([("spacing", str(exc))]) from None
+        leader = _build_leader_config(info.data.get("leader"))
+        if leader is None:
+            return pattern
+        poses = _pattern_start_poses(pattern, robot.d, leader)
+        names = [lk.follower for lk in links]
+        linked = ["leader" in lk.refs for lk in links]
+
+        def field(i: int, kind: str) -> str:
+            return "jitter" if kind == "pair" and pattern.jitter > 0 else "start_offset"
+
+        problems = _team_start_problems(
+            names,
+            poses,
+            robot.d,
+            linked,
+            leader,
+            info.data.get("obstacles") or (),
+            field,
+            lambda j: "",
+        )
+        if problems:
+            raise _problems(problems)
+        return pattern
+
+    @field_validator("followers", mode="before")
+    @classmethod
+    def _links_only_for_team(cls, value: object, info: ValidationInfo) -> object:
+        model = info.data.get("model")
+        if model == TEAM_MODEL or not isinstance(model, str) or not isinstance(value, list):
+            return value
+        problems = [
+            (
+                f"[{i}].{key}",
+                f"only for model {TEAM_MODEL} (a follower's own link); model {model} keeps its "
+                "pattern in formation",
+            )
+            for i, item in enumerate(value)
+            if isinstance(item, Mapping)
+            for key in _LINK_KEYS
+            if key in item
+        ]
+        if problems:
+            raise _problems(problems)
+        return value
+
     @field_validator("followers")
     @classmethod
     def _followers_fit(
-        cls, followers: tuple[FollowerConfig, ...], info: ValidationInfo
-    ) -> tuple[FollowerConfig, ...]:
-        problems: list[tuple[str, str]] = []
+        cls, followers: tuple[FollowerConfig, ...] | None, info: ValidationInfo
+    ) -> tuple[FollowerConfig, ...] | None:
         model = info.data.get("model")
+        if model == TEAM_MODEL:
+            return _team_followers(followers, info)
+        if followers is None:
+            if not isinstance(model, str):
+                return None  # the model is refused; which followers it needs is unknown
+            roles = ", then ".join(FOLLOWER_ROLES.get(model, ()))
+            raise _problems([("", f"missing required key (model {model} needs {roles})")])
+        problems: list[tuple[str, str]] = []
         if model in N_FOLLOWERS:
             n = N_FOLLOWERS[model]
             if len(followers) != n:
@@ -1026,19 +1758,7 @@ class Scenario(_Section):
                 )
         elif not followers:
             problems.append(("", "needs at least one follower"))
-        seen: dict[str, int] = {}
-        for i, follower in enumerate(followers):
-            if follower.name in seen:
-                first = seen[follower.name]
-                problems.append(
-                    (
-                        f"[{i}].name",
-                        f"duplicate follower name {follower.name!r} "
-                        f"(also followers[{first}].name); names must be unique",
-                    )
-                )
-            else:
-                seen[follower.name] = i
+        problems += _duplicate_names(followers)
         if problems:
             raise _problems(problems)
         robot = info.data.get("robot")
@@ -1050,13 +1770,34 @@ class Scenario(_Section):
             raise _problems(problems)
         return followers
 
+    @field_validator("formation", mode="before")
+    @classmethod
+    def _no_formation_for_team(cls, value: object, info: ValidationInfo) -> object:
+        if info.data.get("model") == TEAM_MODEL and value is not None:
+            raise _problems(
+                [
+                    (
+                        "",
+                        f"not used by model {TEAM_MODEL}: its desired values sit on the links "
+                        "(followers[i].l and psi, or the pattern's spacing); remove formation",
+                    )
+                ]
+            )
+        return value
+
     @field_validator("formation")
     @classmethod
-    def _formation_fits(cls, formation: FormationConfig, info: ValidationInfo) -> FormationConfig:
+    def _formation_fits(
+        cls, formation: FormationConfig | None, info: ValidationInfo
+    ) -> FormationConfig | None:
         model = info.data.get("model")
         if model not in STATE_NAMES:
             return formation
         wanted = STATE_NAMES[model]
+        if formation is None:
+            raise _problems(
+                [("", f"missing required key (model {model} needs {', '.join(wanted)})")]
+            )
         problems: list[tuple[str, str]] = []
         for key in FormationConfig.model_fields:
             present = getattr(formation, key) is not None
@@ -1096,6 +1837,16 @@ class Scenario(_Section):
                             key,
                             f"model {model} has {nz} formation states ({names}); "
                             f"give {nz} weights, got {len(values)}",
+                        )
+                    )
+        elif model == TEAM_MODEL:
+            for key, values in weights.items():
+                if len(values) != 2:
+                    problems.append(
+                        (
+                            key,
+                            f"model {TEAM_MODEL} weighs every link alike: 2 weights (l, psi of an "
+                            f"l-psi link; l_a, l_b of an l-l link), got {len(values)}",
                         )
                     )
         else:
@@ -1166,35 +1917,119 @@ class Scenario(_Section):
             speed = _leader_speed_problem(self)
             if speed is not None:
                 problems.append(speed)
+        if self.model == TEAM_MODEL and self.safety_radius is not None and not problems:
+            problem = self._safety_problem(self.safety_radius)
+            if problem is not None:
+                problems.append(problem)
         if problems:
             raise _problems(problems)
         return self
 
+    def _safety_problem(self, radius: float) -> tuple[str, str] | None:
+        """Two slots of the formation closer than the safety radius (they would fight)."""
+        from formation_mpc.team.patterns import pattern_slots
+
+        graph = self.team_graph()
+        slots = pattern_slots(graph, (0.0, 0.0, 0.0), self.robot.d)
+        clash = _closest_slots(slots, radius)
+        if clash is None:
+            return None
+        i, j, gap = clash
+        a, b = graph.names[j], graph.names[i]
+        change = "pattern.spacing" if self.pattern is not None else f"{a}'s or {b}'s link"
+        return (
+            "safety_radius",
+            f"{a} and {b} would hold slots {gap:.4g} m apart (centres, in the formation's "
+            f"steady state, every robot heading as the leader), closer than safety_radius = "
+            f"{_fmt(radius)} m: collision avoidance would fight the formation for good; "
+            f"allowed: safety_radius <= {gap:.4g} m, or widen {change}",
+        )
+
     # ------------------------------------------------------------ derived views
+    @property
+    def is_team(self) -> bool:
+        """Whether this is a ``team`` scenario (a formation graph of any size)."""
+        return self.model == TEAM_MODEL
+
+    def team_graph(self) -> FormationGraph:
+        """The formation graph: the links in the order of ``followers``, or the pattern's.
+
+        Models ``l-psi`` and ``l-l`` give their equivalent graph: ``j -> leader (l_ij,
+        psi_ij)``, and for l-l also ``k -> [leader, j] (l_ik, l_jk)``.
+        """
+        from formation_mpc.team.graph import LEADER, FormationGraph, Link
+        from formation_mpc.team.patterns import make_pattern
+
+        if self.pattern is not None:
+            p = self.pattern
+            return FormationGraph(tuple(make_pattern(p.type, p.n, p.spacing, self.robot.d)))
+        followers = self.followers or ()
+        if self.is_team:
+            return FormationGraph(tuple(f.to_link() for f in followers))
+        f = self.formation
+        assert f is not None
+        links = [Link(followers[0].name, (LEADER,), "l-psi", (f.l_ij, f.psi_ij))]
+        if self.model == "l-l":
+            assert f.l_ik is not None and f.l_jk is not None
+            links.append(
+                Link(followers[1].name, (LEADER, followers[0].name), "l-l", (f.l_ik, f.l_jk))
+            )
+        return FormationGraph(tuple(links))
+
     @property
     def n_followers(self) -> int:
         """Number of followers."""
-        return len(self.followers)
+        return len(self.follower_names)
 
     @property
     def state_names(self) -> tuple[str, ...]:
-        """The model's formation state names, in state order."""
+        """The formation state names, in state order (team: link by link)."""
+        if self.is_team:
+            return tuple(name for lk in self.team_graph().links for name in lk.state_names)
         return STATE_NAMES[self.model]
 
     @property
     def desired(self) -> NDArray[np.float64]:
-        """Desired formation states, in the model's state order (a fresh array)."""
+        """Desired formation states, in state order (team: link by link; a fresh array)."""
+        if self.is_team:
+            return np.array([x for lk in self.team_graph().links for x in lk.desired], float)
         return np.array([getattr(self.formation, key) for key in self.state_names], dtype=float)
 
     @property
     def initial_poses(self) -> NDArray[np.float64]:
-        """Initial follower poses, shape ``(n_followers, 3)`` (a fresh array)."""
-        return np.array([f.pose for f in self.followers], dtype=float).reshape(-1, 3)
+        """Initial follower poses, shape ``(n_followers, 3)`` (a fresh array).
+
+        For a pattern: the pattern's slots around the leader's pose at ``t = 0``, shifted by
+        ``pattern.start_offset`` (in the leader's frame) and jittered; in the order of the
+        graph's names.
+        """
+        if self.pattern is not None:
+            return _pattern_start_poses(self.pattern, self.robot.d, self.build_leader())
+        followers = self.followers or ()
+        return np.array([f.pose for f in followers], dtype=float).reshape(-1, 3)
 
     @property
     def follower_names(self) -> list[str]:
-        """Follower names in order."""
-        return [f.name for f in self.followers]
+        """Follower names in order (a pattern's: ``f1`` ... ``fn``)."""
+        if self.pattern is not None:
+            return [f"f{i}" for i in range(1, self.pattern.n + 1)]
+        return [f.name for f in self.followers or ()]
+
+    def obstacles_array(self) -> NDArray[np.float64]:
+        """The obstacles as rows ``x, y, radius``, shape ``(m, 3)`` (``(0, 3)`` for none)."""
+        rows = [(*o.center, o.radius) for o in self.obstacles or ()]
+        return np.array(rows, dtype=float).reshape(-1, 3)
+
+    def feasibility_warnings(self) -> list[FeasibilityWarning]:
+        """Where the formation cannot be held along the leader's path over the run.
+
+        See :func:`formation_mpc.team.feasibility.check_feasibility`.
+        """
+        from formation_mpc.team.feasibility import check_feasibility
+
+        return check_feasibility(
+            self.team_graph(), self.build_leader(), self.robot_spec(), self.duration
+        )
 
     def robot_spec(self) -> RobotSpec:
         """The followers' :class:`~formation_mpc.robot.RobotSpec`."""
@@ -1202,7 +2037,17 @@ class Scenario(_Section):
         return RobotSpec(d=r.d, v_max=r.v_max, w_max=r.w_max, v_min=r.v_min)
 
     def formation_model(self) -> FormationModel:
-        """The formation model (:func:`~formation_mpc.formations.make_model`) of this scenario."""
+        """The formation model (:func:`~formation_mpc.formations.make_model`) of this scenario.
+
+        Raises:
+            ValueError: For a team scenario, which has one model per link (see
+                :meth:`team_graph`).
+        """
+        if self.is_team:
+            raise ValueError(
+                f"{self.name}: model {TEAM_MODEL} has one formation model per link; build them "
+                "from team_graph() (formation_mpc.team.TeamMPC does)"
+            )
         return make_model(self.model, self.robot.d, self.desired)
 
     def leader_spec(self) -> dict[str, Any]:
@@ -1221,13 +2066,29 @@ class Scenario(_Section):
         """The fully resolved scenario as plain data: numbers as floats, defaults filled.
 
         Formation keys the model does not use are left out, and so is ``disturbances`` when
-        it is the default (none), so that undisturbed scenarios resolve as before. The result
-        validates back into an equal scenario.
+        it is the default (none), so that undisturbed scenarios resolve as before; so are the
+        team keys (``safety_radius``, ``avoidance_weight``, ``obstacles``, ``pattern``, the
+        followers' links) where they do not apply. A pattern scenario resolves to its
+        pattern, not to the links it expands to. The result validates back into an equal
+        scenario.
         """
         doc: dict[str, Any] = _plain(self.model_dump())
-        doc["formation"] = {k: v for k, v in doc["formation"].items() if v is not None}
+        for key in ("safety_radius", "avoidance_weight", "obstacles", "pattern", "formation"):
+            if doc[key] is None:
+                del doc[key]
+        if doc.get("followers") is None:
+            doc.pop("followers", None)
+        else:
+            doc["followers"] = [_follower_dict(f) for f in doc["followers"]]
+        if "formation" in doc:
+            doc["formation"] = {k: v for k, v in doc["formation"].items() if v is not None}
         if self.disturbances == DisturbancesConfig():
             del doc["disturbances"]
+        if self.is_team:  # the formation first, then avoidance, as in the files
+            first = [k for k in doc if k not in _TEAM_KEYS]
+            at = first.index("mpc")
+            order = [*first[:at], *[k for k in _TEAM_KEYS if k in doc], *first[at:]]
+            doc = {k: doc[k] for k in order}
         return doc
 
     def to_yaml(self) -> str:
@@ -1259,6 +2120,17 @@ class Scenario(_Section):
         for key, value in items.items():
             _set_path(doc, key, _plain(value))
         return validate_scenario(doc, source=f"{self.name} (replaced {', '.join(items)})")
+
+
+_TEAM_KEYS = ("pattern", "followers", "safety_radius", "avoidance_weight", "obstacles")
+
+
+def _follower_dict(follower: dict[str, Any]) -> dict[str, Any]:
+    """A follower as plain data: no empty link keys; ``l`` a number for an l-psi link."""
+    out = {k: v for k, v in follower.items() if v is not None}
+    if "leader" in out and isinstance(out.get("l"), list) and len(out["l"]) == 1:
+        out["l"] = out["l"][0]
+    return out
 
 
 _TOKEN = re.compile(r"\[(\d+)\]|([^.\[\]]+)")

@@ -2,29 +2,38 @@
 
 A wide formation cannot be held on a tight turn: an outer robot would need more than
 ``v_max``, an inner one a negative speed. :func:`check_feasibility` samples the leader's path
-densely and composes every follower's *slot* along it, link by link from the leader
-outwards, as if each robot held its link exactly:
+densely (every :data:`SAMPLE_STEP` s) and, at each sample, composes every follower's *slot*,
+link by link from the leader outwards, in the steady state of the leader's current turn:
+the formation held exactly and turning rigidly with the leader (speed ``v``, curvature
+``kappa = w / v``; straight when ``kappa = 0``).
 
-- the slot's hand point follows from the refs' centre poses: an l-psi link puts it at
-  ``ref_centre + R(theta_ref) [l cos psi, l sin psi]``; an l-l link where the circles
+- The slot's hand point follows from the refs' centres and headings: an l-psi link puts it
+  at ``ref_centre + R(theta_ref) [l cos psi, l sin psi]``; an l-l link where the circles
   ``(centre_a, l_a)`` and ``(centre_b, l_b)`` meet, on the side chosen at ``t = 0`` (behind,
-  as :func:`~formation_mpc.team.patterns.pattern_slots` takes it) and kept on the same side
-  of the line from ``a`` to ``b`` afterwards;
-- the robot drives along its hand point's velocity (finite differences): forwards, or, where
-  that velocity points against its ref's heading, backwards; its heading ``theta`` is that
-  direction and its centre ``hand - d (cos theta, sin theta)``, and the robots that follow
-  it use this centre and heading;
-- the speed it needs is ``|hand velocity|`` (negative when backwards; in a steady turn the
-  exact speed is slightly lower, so this errs on the safe side), its turn rate the rate at
-  which the hand velocity's direction turns.
+  as :func:`~formation_mpc.team.patterns.pattern_slots` takes it) and on the same side of the
+  line from ``a`` to ``b`` afterwards.
+- The robot's centre moves along its heading (it cannot slide), on a circle about the centre
+  of rotation: it sits ``d`` behind the hand point along the tangent of that circle. It
+  drives forwards, or backwards where its slot moves against its ref's heading (the hand
+  point's velocity has a negative component along it); the robots that follow it use this
+  centre and heading.
+- The speed it needs is the rigid motion's speed at its centre, ``|w| rho`` (``rho`` its
+  distance from the centre of rotation; negative when backwards), exact for a steady turn;
+  the turn rate it needs is the time derivative of its direction of motion along the path
+  (the leader's ``w`` plus the formation's change of shape as the curvature changes). A
+  sample next to a switch between forwards and backwards is left out of the turn-rate check
+  (the switch itself is reported).
 
-The first time each robot breaks each limit is reported as a :class:`FeasibilityWarning`.
-Everything is vectorised over time: a 50-robot, 60 s check takes milliseconds.
+Everything is algebraic per sample (no chained numerical derivatives, which amplify noise
+link by link along a chain) and vectorised over time: a 50-robot, 60 s check takes some
+20 ms. The first time each robot breaks each limit is reported as a
+:class:`FeasibilityWarning`.
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -32,7 +41,7 @@ from numpy.typing import NDArray
 
 from formation_mpc.leaders.base import Leader
 from formation_mpc.robot import RobotSpec
-from formation_mpc.team.graph import LEADER, FormationGraph
+from formation_mpc.team.graph import LEADER, FormationGraph, Link
 from formation_mpc.team.patterns import LL_SINGULARITY, choose_side, circle_points
 
 __all__ = ["SAMPLE_STEP", "FeasibilityWarning", "check_feasibility"]
@@ -41,8 +50,8 @@ __all__ = ["SAMPLE_STEP", "FeasibilityWarning", "check_feasibility"]
 SAMPLE_STEP = 0.05
 #: Relative slack on the limits (a slot needing exactly ``v_max`` is fine).
 _SLACK = 1e-9
-#: Speeds below this (m/s) count as standing still: the heading is then the ref's.
-_STILL = 1e-9
+#: Below this curvature (1/m) the leader drives straight.
+_STRAIGHT = 1e-6
 
 
 @dataclass(frozen=True)
@@ -74,6 +83,15 @@ def _t(value: float) -> str:
     return f"t = {value:.4g} s"
 
 
+def _beyond(value: float, limit: float) -> tuple[str, str]:
+    """``value`` and ``limit`` rounded (3 to 6 digits) so that they read differently."""
+    for digits in range(3, 7):
+        a, b = f"{value:.{digits}g}", f"{limit:.{digits}g}"
+        if a != b:
+            return a, b
+    return a, b
+
+
 def _unit(angle: NDArray[np.float64]) -> NDArray[np.float64]:
     return np.stack([np.cos(angle), np.sin(angle)], axis=-1)
 
@@ -81,6 +99,86 @@ def _unit(angle: NDArray[np.float64]) -> NDArray[np.float64]:
 def _first(mask: NDArray[np.bool_]) -> int | None:
     hits = np.flatnonzero(mask)
     return int(hits[0]) if hits.size else None
+
+
+def _hand(
+    lk: Link,
+    centre: dict[str, NDArray[np.float64]],
+    heading: dict[str, NDArray[np.float64]],
+) -> tuple[NDArray[np.float64], Callable[..., FeasibilityWarning] | None]:
+    """A link's slot (hand point) over time in the leader's frame, and a placement problem."""
+    if lk.kind == "l-psi":
+        (r,) = lk.refs
+        l, psi = lk.desired
+        return centre[r] + l * _unit(heading[r] + psi), None
+    a, b = lk.refs
+    left, right, sine, gap = circle_points(centre[a], centre[b], *lk.desired)
+    hand = left if choose_side(left[0], right[0], 0.0) > 0 else right
+    bad = _first((gap > 1e-9) | (sine < LL_SINGULARITY))
+    if bad is None:
+        return hand, None
+    miss = float(gap[bad])
+    what = (
+        f"its circles about {a} and {b} miss by {miss:.3g} m"
+        if miss > 1e-9
+        else f"its hand point is collinear with {a}'s and {b}'s centres (G singular)"
+    )
+
+    def problem(t: NDArray[np.float64]) -> FeasibilityWarning:
+        return FeasibilityWarning(
+            float(t[bad]),
+            lk.follower,
+            f"{lk.follower} cannot hold its l-l link: {what} at {_t(t[bad])}",
+            "placement",
+            miss,
+        )
+
+    return hand, problem
+
+
+def _centre(
+    hand: NDArray[np.float64],
+    kappa: NDArray[np.float64],
+    backwards: NDArray[np.bool_],
+    d: float,
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Centre and heading (leader's frame) of a robot whose hand point sits at ``hand``.
+
+    In the steady state of a turn of curvature ``kappa`` the formation turns rigidly about the
+    centre of rotation ``(0, 1 / kappa)``, and each robot's centre moves along (forwards) or
+    against (backwards) its heading: the centre sits at ``rho = sqrt(D^2 - d^2)`` from the
+    centre of rotation, ``D`` the hand point's distance from it, and the hand point ``d``
+    along the heading, tangent to the centre's circle. On a straight stretch every robot
+    heads as the leader.
+    """
+    n = len(hand)
+    e = np.zeros((n, 2))
+    e[:, 0] = np.where(backwards, -1.0, 1.0)
+    curved = np.abs(kappa) > _STRAIGHT
+    if np.any(curved):
+        k = kappa[curved]
+        h = hand[curved]
+        icr = np.column_stack([np.zeros(len(k)), 1.0 / k])
+        r = h - icr
+        D = np.hypot(r[:, 0], r[:, 1])
+        rho = np.sqrt(np.maximum(D * D - d * d, 0.0))
+        s = np.sign(k)
+        back = backwards[curved]
+        beta = np.where(back, 1.0, -1.0) * s * np.arctan2(d, rho)
+        cb, sb = np.cos(beta), np.sin(beta)
+        u = np.column_stack([cb * r[:, 0] - sb * r[:, 1], sb * r[:, 0] + cb * r[:, 1]])
+        u /= np.where(D > 0, D, 1.0)[:, None]
+        sign = np.where(back, -s, s)[:, None]
+        e[curved] = sign * np.column_stack([-u[:, 1], u[:, 0]])
+    return hand - d * e, np.arctan2(e[:, 1], e[:, 0])
+
+
+def _near(mask: NDArray[np.bool_], width: int = 2) -> NDArray[np.bool_]:
+    """Samples within ``width`` of a change of ``mask``."""
+    out = np.zeros(len(mask), dtype=bool)
+    for i in np.flatnonzero(mask[1:] != mask[:-1]):
+        out[max(i - width + 1, 0) : i + width + 1] = True
+    return out
 
 
 def check_feasibility(
@@ -115,80 +213,65 @@ def check_feasibility(
     t = np.linspace(0.0, float(duration), int(n))
     track = leader.sample(t)
     d = robot.d
-    centre: dict[str, NDArray[np.float64]] = {LEADER: track.poses[:, :2]}
-    heading: dict[str, NDArray[np.float64]] = {LEADER: track.poses[:, 2]}
-    rate: dict[str, NDArray[np.float64]] = {LEADER: track.inputs[:, 1]}
+    th_lead = track.poses[:, 2]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        kappa = np.where(track.inputs[:, 0] > 0, track.inputs[:, 1] / track.inputs[:, 0], 0.0)
+    # poses in the leader's frame (x ahead, y to the left)
+    centre: dict[str, NDArray[np.float64]] = {LEADER: np.zeros((len(t), 2))}
+    heading: dict[str, NDArray[np.float64]] = {LEADER: np.zeros(len(t))}
+    glitch: dict[str, NDArray[np.bool_]] = {LEADER: np.zeros(len(t), dtype=bool)}
     found: dict[str, list[FeasibilityWarning]] = {}
 
     for name in graph.order:
         lk = graph.link(name)
         warnings = found.setdefault(name, [])
-        if lk.kind == "l-psi":
-            l, psi = lk.desired
-            hand = centre[lk.refs[0]] + l * _unit(heading[lk.refs[0]] + psi)
-        else:
-            a, b = lk.refs
-            left, right, sine, gap = circle_points(centre[a], centre[b], *lk.desired)
-            side = choose_side(left[0], right[0], float(heading[a][0]))
-            hand = left if side > 0 else right
-            bad = _first((gap > 1e-9) | (sine < LL_SINGULARITY))
-            if bad is not None:
-                miss = float(gap[bad])
-                what = (
-                    f"its circles about {a} and {b} miss by {miss:.3g} m"
-                    if miss > 1e-9
-                    else f"its hand point is collinear with {a}'s and {b}'s centres"
-                )
-                warnings.append(
-                    FeasibilityWarning(
-                        float(t[bad]),
-                        name,
-                        f"{name} cannot hold its l-l link: {what} at {_t(t[bad])}",
-                        "placement",
-                        miss,
-                    )
-                )
-        velocity = np.gradient(hand, t, axis=0)
-        speed = np.hypot(velocity[:, 0], velocity[:, 1])
+        hand, problem = _hand(lk, centre, heading)
+        if problem is not None:
+            warnings.append(problem(t))
+        # the slot's velocity (per unit leader speed) in the formation's rigid motion
+        flow = np.column_stack([1.0 - kappa * hand[:, 1], kappa * hand[:, 0]])
         ref_dir = sum(_unit(heading[r]) for r in lk.refs)
-        along = np.einsum("ij,ij->i", velocity, ref_dir)
-        backwards = along < -_SLACK * np.maximum(speed, 1.0)
-        still = speed <= _STILL
-        ref_heading = heading[lk.refs[0]]
-        direction = np.where(backwards[:, None], -velocity, velocity)
-        raw = np.where(still, ref_heading, np.arctan2(direction[:, 1], direction[:, 0]))
-        theta = np.unwrap(raw)
-        accel = np.gradient(velocity, t, axis=0)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            turn = (velocity[:, 0] * accel[:, 1] - velocity[:, 1] * accel[:, 0]) / speed**2
-        turn = np.where(still, rate[lk.refs[0]], turn)
-        centre[name] = hand - d * _unit(theta)
-        heading[name] = theta
-        rate[name] = turn
+        along = np.einsum("ij,ij->i", flow, ref_dir)
+        backwards = along < -_SLACK * np.hypot(flow[:, 0], flow[:, 1])
+        c_rel, th_rel = _centre(hand, kappa, backwards, d)
+        centre[name], heading[name] = c_rel, th_rel
+        skip = _near(backwards)
+        for r in lk.refs:
+            skip |= glitch[r]
+        glitch[name] = skip
+        # required speed: the rigid motion's speed at the centre (along or against the
+        # heading); turn rate: the rate of change of the direction of motion
+        v_lead = track.inputs[:, 0]
+        v = np.where(backwards, -v_lead, v_lead) * np.hypot(
+            1.0 - kappa * c_rel[:, 1], kappa * c_rel[:, 0]
+        )
+        motion = np.unwrap(th_lead + th_rel - np.pi * backwards)
+        w = np.where(skip, 0.0, np.gradient(motion, t, edge_order=2))
+        speed = np.abs(v)
 
-        k = _first(~backwards & (speed > robot.v_max * (1 + _SLACK)))
+        k = _first(speed > robot.v_max * (1 + _SLACK))
         if k is not None:
+            need, limit = _beyond(float(speed[k]), robot.v_max)
             warnings.append(
                 FeasibilityWarning(
                     float(t[k]),
                     name,
-                    f"{name} would need v = {speed[k]:.3g} m/s > v_max = {robot.v_max:.3g} m/s "
-                    f"at {_t(t[k])}",
+                    f"{name} would need v = {need} m/s > v_max = {limit} m/s at {_t(t[k])}",
                     "v_max",
                     float(speed[k]),
                 )
             )
         if robot.v_min > 0:
-            k = _first(~backwards & (speed < robot.v_min * (1 - _SLACK)))
+            k = _first(~backwards & (v < robot.v_min * (1 - _SLACK)))
             if k is not None:
+                need, limit = _beyond(float(v[k]), robot.v_min)
                 warnings.append(
                     FeasibilityWarning(
                         float(t[k]),
                         name,
-                        f"{name} would need v = {speed[k]:.3g} m/s < v_min = "
-                        f"{robot.v_min:.3g} m/s at {_t(t[k])}",
+                        f"{name} would need v = {need} m/s < v_min = {limit} m/s at {_t(t[k])}",
                         "v_min",
-                        float(speed[k]),
+                        float(v[k]),
                     )
                 )
         k = _first(backwards)
@@ -201,21 +284,21 @@ def check_feasibility(
                     float(t[k]),
                     name,
                     f"{name} would need to drive backwards (its slot moves against {whose} "
-                    f"heading, at {speed[k]:.3g} m/s) at {_t(t[k])}",
+                    f"heading; v = {v[k]:.3g} m/s) at {_t(t[k])}",
                     "backwards",
-                    -float(speed[k]),
+                    float(v[k]),
                 )
             )
-        k = _first(np.abs(turn) > robot.w_max * (1 + _SLACK))
+        k = _first(np.abs(w) > robot.w_max * (1 + _SLACK))
         if k is not None:
+            need, limit = _beyond(abs(float(w[k])), robot.w_max)
             warnings.append(
                 FeasibilityWarning(
                     float(t[k]),
                     name,
-                    f"{name} would need |w| = {abs(turn[k]):.3g} rad/s > w_max = "
-                    f"{robot.w_max:.3g} rad/s at {_t(t[k])}",
+                    f"{name} would need |w| = {need} rad/s > w_max = {limit} rad/s at {_t(t[k])}",
                     "w_max",
-                    float(turn[k]),
+                    float(w[k]),
                 )
             )
     return [w for name in graph.names for w in sorted(found[name], key=lambda w: w.time)]

@@ -241,8 +241,8 @@ def ll_problem(lk: Link, ca: ArrayLike, cb: ArrayLike) -> str:
         )
     if float(sine) < LL_SINGULARITY:
         return (
-            f"degenerate link: {lk.follower}'s hand point is collinear with {a}'s and {b}'s "
-            f"centres {where} (the two circles touch), so G is singular and the distances "
+            f"degenerate link: the two circles touch, so {lk.follower}'s hand point is "
+            f"collinear with {a}'s and {b}'s centres {where}: G is singular and the distances "
             f"cannot steer {lk.follower} sideways; change {shown} so that "
             f"|l_a - l_b| < {D:.6g} m < l_a + l_b"
         )

@@ -1,0 +1,12 @@
+# Twenty robots in single file (spacing 0.5 m) behind a leader on a figure eight (4 m
+# half-width): the column crosses its own path at the centre, where collision avoidance
+# (safety radius 0.3 m) has to let the head and the tail pass each other.
+name: team-column-20
+description: "20-robot column (spacing 0.5 m) behind a leader on a 4 m lemniscate at 0.05 rad/s; one MPC per robot, safety radius 0.3 m"
+model: team
+duration: 60.0
+robot: {d: 0.1, v_max: 0.8, w_max: pi/2}
+leader: {path: lemniscate, center: [0, 0], size: 4.0, rate: 0.05, phase: 0}
+pattern: {type: column, n: 20, spacing: 0.5, start_offset: [-0.5, 0]}
+safety_radius: 0.3
+mpc: {horizon: 2.0, step: 0.2, max_iterations: 5, P: [0.5, 0.5], S: [1, 1], K: [0.8, 0.8], terminal_region: true}

@@ -1,0 +1,12 @@
+# expect: followers[2].l
+# a and b stand 0.71 m apart: circles of 0.2 m about them never meet
+name: bad
+model: team
+duration: 40.0
+robot: {d: 0.1, v_max: 0.8, w_max: pi/2}
+leader: {path: circle, center: [0, 0], radius: 2.0, rate: 0.2, phase: 0}
+followers:
+  - {name: a, pose: [1.5, -0.5, pi/2], leader: leader, l: 0.5, psi: 3*pi/4}
+  - {name: b, pose: [2.5, -0.5, pi/2], leader: leader, l: 0.5, psi: -3*pi/4}
+  - {name: c, pose: [2.0, -1.0, pi/2], leaders: [a, b], l: [0.2, 0.2]}
+mpc: {horizon: 2.0, step: 0.2, P: [0.5, 0.5], S: [1, 1], K: [0.8, 0.8]}

@@ -1,0 +1,11 @@
+# expect: pattern.start_offset
+# the pattern puts its robots inside an obstacle at t = 0
+name: bad
+model: team
+duration: 40.0
+robot: {d: 0.1, v_max: 0.8, w_max: pi/2}
+leader: {path: circle, center: [0, 0], radius: 2.0, rate: 0.2, phase: 0}
+pattern: {type: column, n: 3, spacing: 0.5, start_offset: [0, 0]}
+obstacles:
+  - {center: [2.0, -1.0], radius: 0.6}
+mpc: {horizon: 2.0, step: 0.2, P: [0.5, 0.5], S: [1, 1], K: [0.8, 0.8]}

@@ -1,0 +1,9 @@
+# expect: pattern.spacng
+# a misspelt pattern key
+name: bad
+model: team
+duration: 40.0
+robot: {d: 0.1, v_max: 0.8, w_max: pi/2}
+leader: {path: circle, center: [0, 0], radius: 2.0, rate: 0.2, phase: 0}
+pattern: {type: wedge, n: 5, spacng: 0.5}
+mpc: {horizon: 2.0, step: 0.2, P: [0.5, 0.5], S: [1, 1], K: [0.8, 0.8]}

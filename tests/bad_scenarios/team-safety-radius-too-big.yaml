@@ -1,0 +1,10 @@
+# expect: safety_radius
+# slots 0.5 m apart cannot keep 0.7 m between centres
+name: bad
+model: team
+duration: 40.0
+robot: {d: 0.1, v_max: 0.8, w_max: pi/2}
+leader: {path: circle, center: [0, 0], radius: 2.0, rate: 0.2, phase: 0}
+pattern: {type: line, n: 4, spacing: 0.5}
+safety_radius: 0.7
+mpc: {horizon: 2.0, step: 0.2, P: [0.5, 0.5], S: [1, 1], K: [0.8, 0.8]}
