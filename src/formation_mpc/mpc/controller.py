@@ -223,6 +223,7 @@ class FormationMPC:
             desired=self.model.desired,
             neighbors=neighbors,
             obstacles=obstacles,
+            last_command=self.last_plan[0],
         )
         guess, start = self._first_guess(p)
         fault, status, res = "", "", None

@@ -53,6 +53,10 @@ class MPCSettings:
             (default): also roll out the feed-forward law ``G^-1 (F u_ref + K z)`` from the
             measured state and start from whichever of the two has the lower merit (cost
             plus penalised terminal-region violation).
+        rate_weight: Weights ``(r_v, r_w)`` of a penalty on the change of each input from
+            one interval to the next (the first against the last command applied),
+            ``r dt (u_n - u_{n-1})^2``. The paper has none (``(0, 0)``, the default); a small
+            one smooths the headings, which long chains of followers amplify.
         input_delay: Whole steps between a command and its execution on the robots. With a
             delay, :meth:`FormationMPC.step` predicts the poses at the time its command will
             act, from the commands already sent, and plans from there.
@@ -70,6 +74,7 @@ class MPCSettings:
     max_solve_time: float | None = None
     warm_start: str = "best"
     input_delay: int = 0
+    rate_weight: tuple[float, float] = (0.0, 0.0)
 
     @property
     def n_intervals(self) -> int:
@@ -198,7 +203,7 @@ class MPCProblem:
         nr, nq = model.n_refs, 2 * self.N + 1
         self.n_nb = avoidance.n_neighbors if avoidance else 0
         self.n_ob = avoidance.n_obstacles if avoidance else 0
-        self.n_p = 3 * nf + 5 * nr * nq + nz + 2 * self.n_nb * nq + 3 * self.n_ob
+        self.n_p = 3 * nf + 5 * nr * nq + nz + 2 * self.n_nb * nq + 3 * self.n_ob + nu
         self._build()
         self._build_sqp_functions()
         self.compile_info = CompileInfo(False, False, 0.0, "", "compilation not requested")
@@ -214,6 +219,7 @@ class MPCProblem:
         desired: ArrayLike | None = None,
         neighbors: ArrayLike | None = None,
         obstacles: ArrayLike | None = None,
+        last_command: ArrayLike | None = None,
     ) -> NDArray[np.float64]:
         """Build the parameter vector.
 
@@ -228,6 +234,8 @@ class MPCProblem:
             neighbors: With avoidance: neighbours' predicted centres at the same instants,
                 ``(2N + 1, n, 2)`` with ``n <= n_neighbors`` (missing slots parked far away).
             obstacles: With avoidance: ``(m, 3)`` rows ``x, y, radius`` (m), ``m <= n_obstacles``.
+            last_command: The command applied over the last step, ``(n_followers, 2)``
+                (for ``rate_weight``; default zero).
         """
         des = self.model.desired if desired is None else np.asarray(desired, dtype=float)
         nr, nq = self.model.n_refs, 2 * self.N + 1
@@ -258,6 +266,8 @@ class MPCProblem:
                     raise ValueError(f"obstacles: at most {self.n_ob}, got {arr.shape[0]}")
                 ob[: arr.shape[0]] = arr
             parts.append(ob.reshape(-1))
+        last = np.zeros(self.model.nu) if last_command is None else last_command
+        parts.append(np.asarray(last, dtype=float).reshape(self.model.nu))
         return np.concatenate(parts)
 
     # ---------------------------------------------------------------- build
@@ -279,6 +289,8 @@ class MPCProblem:
         nb_q = [p[off + 2 * self.n_nb * k : off + 2 * self.n_nb * (k + 1)] for k in range(nq)]
         off += 2 * self.n_nb * nq
         obst = p[off : off + 3 * self.n_ob]
+        off += 3 * self.n_ob
+        u_last = p[off : off + nu]
 
         sqrtP = np.sqrt(np.asarray(s.P, dtype=float))
         sqrtS = np.sqrt(0.5 * np.asarray(s.S, dtype=float))
@@ -320,6 +332,13 @@ class MPCProblem:
             node_z.append(z_end)
         zN = node_z[-1]
         residuals.append(sqrtS * zN)
+        rw = np.sqrt(np.tile(np.asarray(s.rate_weight, dtype=float), nf) * dt)
+        if np.any(rw > 0):
+            prev = u_last
+            for n in range(N):
+                un = u[n * nu : (n + 1) * nu]
+                avoid.append(rw * (un - prev))
+                prev = un
         r = ca.vertcat(*residuals, *avoid)
         if self.n_h:
             h = m.region_fn(leader_q[-1], poses, leader_u_T, desired)
