@@ -53,6 +53,10 @@ _LEGEND = {"fontsize": _SMALL, "framealpha": 0.9, "handlelength": 2.4}
 
 
 # ---------------------------------------------------------------------------- public API
+#: Above this many followers the figure shows error magnitudes and one legend entry.
+MANY_FOLLOWERS = 4
+
+
 def state_label(name: str, *, desired: bool = False) -> str:
     r"""The mathtext label of a formation state (``"psi_ij"`` becomes ``$\psi_{ij}$``).
 
@@ -124,18 +128,34 @@ def plot_result(
     for row in range(1, len(groups)):
         state_axes.append(fig.add_subplot(state_grid[row, 0], sharex=ax_v))
 
+    many = len(result.follower_names) > MANY_FOLLOWERS
     _panel_paths(ax_xy, runs, tags, colours)
+    _draw_obstacles(ax_xy, result)
     _panel_commands(ax_v, ax_w, runs, tags, colours)
-    _panel_states(state_axes, groups, runs, tags)
+    if many:
+        _panel_errors(state_axes, groups, result, colours)
+    else:
+        _panel_states(state_axes, groups, runs, tags)
 
     # The shared legend: who is who in (a) and (b), and which line style is which run.
     handles = [
         Line2D([], [], color=_LEADER, linewidth=1.3, linestyle=(0, (5, 3)), label="virtual leader"),
-        *(
+    ]
+    if many:
+        handles.append(
+            Line2D(
+                [],
+                [],
+                color=_COLOURS[0],
+                **_MAIN,
+                label=f"followers ({len(colours)}, one colour each)",
+            )
+        )
+    else:
+        handles += [
             Line2D([], [], color=colours[name], **_MAIN, label=_follower_label(name))
             for name in colours
-        ),
-    ]
+        ]
     marker = {"color": "none", "markeredgecolor": "#333333", "markersize": 8}
     handles += [
         Line2D([], [], marker="o", markerfacecolor="white", label="start", **marker),
@@ -451,6 +471,65 @@ def _headroom(ax: Axes, values: Sequence[float], pad: float) -> None:
     lo, hi = min(lo, *values), max(hi, *values)
     margin = pad * (hi - lo if hi > lo else 1.0)
     ax.set_ylim(lo - margin, hi + margin)
+
+
+def _draw_obstacles(ax: Axes, result: SimResult) -> None:
+    """Obstacles of the run as grey discs in panel (a)."""
+    from matplotlib.patches import Circle
+
+    for x, y, r in result.obstacles:
+        ax.add_patch(
+            Circle(
+                (x, y),
+                r,
+                facecolor="#9e9e9e",
+                edgecolor="#555555",
+                alpha=0.7,
+                zorder=1,
+                gid="obstacle",
+            )
+        )
+
+
+def _panel_errors(
+    axes: Sequence[Axes],
+    groups: Sequence[tuple[str, list[int]]],
+    result: SimResult,
+    colours: dict[str, str],
+) -> None:
+    """Panel (c) for large formations: every link's error magnitude against the thresholds."""
+    from formation_mpc.metrics import THRESHOLDS
+
+    err = np.abs(result.errors)
+    owners = result.state_followers or [0] * len(result.state_names)
+    for ax, (unit, idx) in zip(axes, groups, strict=True):
+        for i in idx:
+            name = (
+                result.follower_names[owners[i]] if owners[i] < len(result.follower_names) else ""
+            )
+            ax.plot(
+                result.times,
+                np.maximum(err[:, i], 1e-6),
+                color=colours.get(name, "#777777"),
+                linewidth=0.9,
+                alpha=0.85,
+            )
+        thr = THRESHOLDS[1] if unit == "rad" else THRESHOLDS[0]
+        ax.axhline(
+            thr,
+            **_DESIRED,
+            label=f"settling threshold {_fmt(thr)} {unit}",
+            gid=f"threshold:{unit}",
+            zorder=1.5,
+        )
+        ax.set_yscale("log")
+        ax.set_ylabel(("|angle error|" if unit == "rad" else "|distance error|") + f" ({unit})")
+        ax.grid(True, alpha=0.3)
+        ax.legend(loc="upper right", **_LEGEND)
+    for ax in axes[:-1]:
+        ax.tick_params(labelbottom=False)
+    axes[-1].set_xlabel("time (s)")
+    axes[0].set_title("(c) Formation errors, every link", loc="left", fontsize=11)
 
 
 def _panel_states(
