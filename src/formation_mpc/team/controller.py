@@ -212,8 +212,9 @@ class TeamMPC:
         av = self.avoidance
         if av is None or av.n_neighbors == 0 or len(self.names) < 2:
             return None
-        me = poses[index[name], :2]
-        others = [n for n in self.names if n != name]
-        dist = np.array([np.linalg.norm(poses[index[n], :2] - me) for n in others])
-        nearest = [others[i] for i in np.argsort(dist)[: av.n_neighbors]]
+        i = index[name]
+        dist = np.hypot(*(poses[:, :2] - poses[i, :2]).T)
+        dist[i] = np.inf
+        count = min(av.n_neighbors, len(self.names) - 1)  # never itself
+        nearest = [self.names[j] for j in np.argsort(dist, kind="stable")[:count]]
         return np.stack([tracks[n].poses[:, :2] for n in nearest], axis=1)
