@@ -368,7 +368,7 @@ def test_to_dict_is_plain_and_resolved() -> None:
         elif isinstance(node, list):
             for i, value in enumerate(node):
                 walk(value, f"{path}[{i}]")
-        elif path.endswith("max_iterations"):
+        elif path.endswith(("max_iterations", "input_delay")):
             assert type(node) is int
         else:
             assert node is None or isinstance(node, bool | str | float), path

@@ -40,6 +40,7 @@ def build_settings(scenario: Any, **overrides: Any) -> MPCSettings:
         "max_solve_time": getattr(m, "max_solve_time", None),
         "warm_start": str(getattr(m, "warm_start", "best")),
         "input_delay": int(getattr(m, "input_delay", 0) or 0),
+        "rate_weight": tuple(float(x) for x in getattr(m, "rate_weight", (0.0, 0.0))),
     }
     values.update(overrides)
     return MPCSettings(**values)

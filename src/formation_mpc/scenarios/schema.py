@@ -722,6 +722,11 @@ class MpcConfig(_Section):
         terminal_region: Whether to impose the terminal region; default true.
         max_solve_time: Wall-clock limit per solve (s), > 0; default none.
         solver: ``"sqp"`` (default) or ``"ipopt"``.
+        warm_start: ``"best"`` (default) or ``"paper"`` (see :class:`MPCSettings`).
+        input_delay: Whole steps between a command and its execution that the MPC predicts
+            through, >= 0; default 0.
+        rate_weight: ``[r_v, r_w]`` weights of the input-rate penalty, >= 0; default
+            ``[0, 0]`` (the paper's cost).
     """
 
     horizon: Seconds
@@ -733,6 +738,11 @@ class MpcConfig(_Section):
     terminal_region: StrictBool = True
     max_solve_time: Seconds | None = None
     solver: Literal["sqp", "ipopt"] = "sqp"
+    warm_start: Literal["best", "paper"] = "best"
+    input_delay: Annotated[int, BeforeValidator(_delay)] = 0
+    rate_weight: Annotated[
+        tuple[NonNegativeNumber, NonNegativeNumber], BeforeValidator(_sequence)
+    ] = (0.0, 0.0)
 
     @model_validator(mode="after")
     def _step_divides_horizon(self) -> MpcConfig:
