@@ -236,6 +236,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``formation-mpc`` command; returns the exit status."""
     parser = build_parser()
     args = parser.parse_args(argv)
+    import logging
+
+    logging.basicConfig(level=logging.INFO, format="%(message)s", stream=sys.stderr)
     try:
         return int(args.func(args))
     except ScenarioError as exc:

@@ -12,6 +12,7 @@ Set ``FORMATION_MPC_NO_COMPILE=1`` to skip compilation altogether.
 from __future__ import annotations
 
 import hashlib
+import logging
 import os
 import shutil
 import subprocess
@@ -23,7 +24,24 @@ from pathlib import Path
 
 import casadi as ca
 
-__all__ = ["CompileInfo", "cache_dir", "compile_functions"]
+__all__ = ["CompileInfo", "cache_dir", "compile_functions", "optimisation_flag"]
+
+_log = logging.getLogger("formation_mpc")
+
+
+def optimisation_flag(source_bytes: int) -> str:
+    """The compiler's optimisation level for a source of this size.
+
+    Compile time grows faster than the source (long horizons give sources of many MB), so
+    large sources are built with less optimisation: measured on 2 cores, the l-l problem at
+    N = 10 (1.7 MB of C) takes 9.9 s at -O2 and 6.2 s at -O1, and at N = 20 over a minute
+    at -O2.
+    """
+    if source_bytes < 1_000_000:
+        return "-O2"
+    if source_bytes < 4_000_000:
+        return "-O1"
+    return "-O0"
 
 
 @dataclass(frozen=True)
@@ -75,7 +93,8 @@ def compile_functions(
     for f in functions:
         gen.add(f)
     source = gen.dump()
-    digest = hashlib.sha256((source + ca.__version__).encode()).hexdigest()[:20]
+    opt = optimisation_flag(len(source))
+    digest = hashlib.sha256((source + ca.__version__ + opt).encode()).hexdigest()[:20]
     folder = cache_dir()
     lib = folder / f"{tag}_{digest}.so"
     cached = lib.is_file()
@@ -90,7 +109,7 @@ def compile_functions(
                 c_file.write_text(source)
                 out = Path(tmp) / lib.name
                 proc = subprocess.run(
-                    [cc, "-O2", "-fPIC", "-shared", str(c_file), "-o", str(out), "-lm"],
+                    [cc, opt, "-fPIC", "-shared", str(c_file), "-o", str(out), "-lm"],
                     capture_output=True,
                     text=True,
                     timeout=300,
@@ -105,6 +124,9 @@ def compile_functions(
     except RuntimeError as exc:
         return _fallback(originals, f"could not load {lib}: {exc}")
     seconds = 0.0 if cached else time.perf_counter() - t0
+    if not cached:
+        _log.info("compiled %s (%d kB of C, %s) in %.1f s; cached in %s",
+                  tag, len(source) // 1000, opt, seconds, folder)
     return compiled, CompileInfo(True, cached, seconds, str(lib))
 
 
