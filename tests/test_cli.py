@@ -150,3 +150,18 @@ def test_robustness_command(tmp_path, capsys):
     clean, noisy = rows[0], rows[1]
     assert noisy["last10_l"] > clean["last10_l"]  # noise shows in the steady state
     assert "x clean" in capsys.readouterr().out
+
+
+def test_team_pattern_that_cannot_turn_is_warned(tmp_path, capsys):
+    f = tmp_path / "tight.yaml"
+    f.write_text(
+        "name: tight-line\nmodel: team\nduration: 20\n"
+        "robot: {d: 0.1, v_max: 0.8, w_max: pi/2}\n"
+        "leader: {path: circle, center: [0, 0], radius: 1.0, rate: 0.3}\n"
+        "pattern: {type: line, n: 10, spacing: 0.5, start_offset: [-0.5, 0]}\n"
+        "mpc: {horizon: 2.0, step: 0.2, P: [0.5, 0.5], S: [1, 1], K: [0.8, 0.8]}\n"
+    )
+    assert main(["validate", str(f)]) == 0
+    err = capsys.readouterr().err
+    assert "f10 would need v = " in err and "> v_max" in err  # the outer robot
+    assert "drive backwards" in err  # an inner one

@@ -45,6 +45,16 @@ def _load(ref: str) -> Any:
     return load_scenario(ref)
 
 
+def _warn_feasibility(sc: Any, source: str) -> int:
+    """Print where a team's pattern cannot be held along the leader's path; return the count."""
+    if not getattr(sc, "is_team", False):
+        return 0
+    warnings = sc.feasibility_warnings()
+    for w in warnings:
+        print(f"warning: {source}: {w.message}", file=sys.stderr)
+    return len(warnings)
+
+
 def _cmd_list(args: argparse.Namespace) -> int:
     from formation_mpc.scenarios import list_scenarios
 
@@ -58,7 +68,11 @@ def _cmd_list(args: argparse.Namespace) -> int:
 def _cmd_validate(args: argparse.Namespace) -> int:
     for ref in args.scenarios:
         sc = _load(ref)
-        print(f"{ref}: ok ({sc.name}, model {sc.model}, {len(sc.follower_names)} follower(s))")
+        n = _warn_feasibility(sc, ref)
+        extra = f", {n} feasibility warning(s)" if n else ""
+        print(
+            f"{ref}: ok ({sc.name}, model {sc.model}, {len(sc.follower_names)} follower(s){extra})"
+        )
     return EXIT_OK
 
 
@@ -101,6 +115,7 @@ def _summary_line(metrics: dict[str, Any]) -> str:
 
 def _cmd_run(args: argparse.Namespace) -> int:
     sc = _load(args.scenario)
+    _warn_feasibility(sc, args.scenario)
     out = Path(args.out) if args.out else Path("results") / sc.name
     result, metrics = run_one(
         sc, args.controller, out, plot=not args.no_plot, progress=not args.quiet
