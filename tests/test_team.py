@@ -32,9 +32,15 @@ def test_distributed_paper_lpsi_equals_the_paper_run():
     sc = load_scenario("paper-fig2")
     graph = FormationGraph((Link("j", ("leader",), "l-psi", (0.5, np.pi)),))
     team = TeamMPC(graph, sc.robot_spec(), MPCSettings())
-    res = simulate_team(graph=graph, robot=sc.robot_spec(), leader=sc.build_leader(),
-                        initial_poses=sc.initial_poses, duration=sc.duration, step=0.2,
-                        controller=team)
+    res = simulate_team(
+        graph=graph,
+        robot=sc.robot_spec(),
+        leader=sc.build_leader(),
+        initial_poses=sc.initial_poses,
+        duration=sc.duration,
+        step=0.2,
+        controller=team,
+    )
     ref = simulate(sc)
     # Same problem, same solver, same arithmetic: equal to the last bit (measured 0.0).
     assert np.array_equal(res.commands, ref.commands)
@@ -62,11 +68,18 @@ def test_solving_order_within_a_step_does_not_matter():
 @pytest.mark.parametrize(
     ("links", "field"),
     [
-        ([Link("a", ("b",), "l-psi", (0.5, np.pi)), Link("b", ("a",), "l-psi", (0.5, np.pi))],
-         "followers.a"),
+        (
+            [Link("a", ("b",), "l-psi", (0.5, np.pi)), Link("b", ("a",), "l-psi", (0.5, np.pi))],
+            "followers.a",
+        ),
         ([Link("a", ("ghost",), "l-psi", (0.5, np.pi))], "followers.a"),
-        ([Link("a", ("leader",), "l-psi", (0.5, np.pi)),
-          Link("a", ("leader",), "l-psi", (0.5, 0.0))], "followers.a"),
+        (
+            [
+                Link("a", ("leader",), "l-psi", (0.5, np.pi)),
+                Link("a", ("leader",), "l-psi", (0.5, 0.0)),
+            ],
+            "followers.a",
+        ),
     ],
     ids=["cycle", "unknown", "duplicate"],
 )
@@ -82,11 +95,13 @@ def test_self_follow_refused():
 
 
 def test_graph_order_puts_followers_after_their_leaders():
-    g = FormationGraph((
-        Link("c", ("a", "b"), "l-l", (0.5, 0.5)),
-        Link("b", ("leader",), "l-psi", (0.5, -3 * np.pi / 4)),
-        Link("a", ("leader",), "l-psi", (0.5, 3 * np.pi / 4)),
-    ))
+    g = FormationGraph(
+        (
+            Link("c", ("a", "b"), "l-l", (0.5, 0.5)),
+            Link("b", ("leader",), "l-psi", (0.5, -3 * np.pi / 4)),
+            Link("a", ("leader",), "l-psi", (0.5, 3 * np.pi / 4)),
+        )
+    )
     order = g.order
     assert order.index("c") > max(order.index("a"), order.index("b"))
 
@@ -108,16 +123,26 @@ def test_distance_helpers():
 
 def test_wedge_with_l_l_link_on_a_line():
     # A diamond-like group: two l-psi followers and one l-l follower behind both.
-    g = FormationGraph((
-        Link("a", ("leader",), "l-psi", (0.5, 3 * np.pi / 4)),
-        Link("b", ("leader",), "l-psi", (0.5, -3 * np.pi / 4)),
-        Link("c", ("a", "b"), "l-l", (0.55, 0.55)),
-    ))
+    g = FormationGraph(
+        (
+            Link("a", ("leader",), "l-psi", (0.5, 3 * np.pi / 4)),
+            Link("b", ("leader",), "l-psi", (0.5, -3 * np.pi / 4)),
+            Link("c", ("a", "b"), "l-l", (0.55, 0.55)),
+        )
+    )
     leader = Line(start=(0.0, 0.0), heading=0.0, speed=0.3)
     init = np.array([[-0.6, 0.5, 0.0], [-0.6, -0.5, 0.0], [-1.3, 0.0, 0.0]])
     team = TeamMPC(g, ROBOT, MPCSettings(), avoidance=Avoidance(safety_radius=0.3))
-    res = simulate_team(graph=g, robot=ROBOT, leader=leader, initial_poses=init,
-                        duration=30.0, step=0.2, controller=team, safety_radius=0.3)
+    res = simulate_team(
+        graph=g,
+        robot=ROBOT,
+        leader=leader,
+        initial_poses=init,
+        duration=30.0,
+        step=0.2,
+        controller=team,
+        safety_radius=0.3,
+    )
     last = np.abs(res.errors[res.times >= 20.0])
     assert last.max() < 0.02
     assert min(res.diagnostics["min_separation"]) >= 0.3

@@ -57,10 +57,14 @@ def test_team_paper_fig2_is_the_paper_run(runs):
     assert np.array_equal(team.follower_poses, paper.follower_poses)
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "known failure: in a 20-robot l-psi chain the lemniscate's tight turns (radius ~1 m) "
-    "excite errors that grow down the chain (measured 0.34 m / 1.6 rad over the last 10 s, "
-    "from the 7th robot on); see README"))
+@pytest.mark.xfail(
+    strict=True,
+    reason=(
+        "known failure: in a 20-robot l-psi chain the lemniscate's tight turns (radius ~1 m) "
+        "excite errors that grow down the chain (measured 0.34 m / 1.6 rad over the last 10 s, "
+        "from the 7th robot on); see README"
+    ),
+)
 def test_column_of_twenty_behind_a_lemniscate_settles(runs):
     sc = load_scenario("team-column-20")
     res = run(runs, "team-column-20")

@@ -169,8 +169,15 @@ def simulate_team(
         controller=getattr(controller, "name", type(controller).__name__),
         stage_weights=[] if stage_weights is None else [float(x) for x in np.ravel(stage_weights)],
         state_followers=owners,
-        links=[{"follower": lk.follower, "refs": list(lk.refs), "kind": lk.kind,
-                "desired": [float(x) for x in lk.desired]} for lk in graph.links],
+        links=[
+            {
+                "follower": lk.follower,
+                "refs": list(lk.refs),
+                "kind": lk.kind,
+                "desired": [float(x) for x in lk.desired],
+            }
+            for lk in graph.links
+        ],
         obstacles=obst.tolist(),
         safety_radius=safety_radius,
     )
