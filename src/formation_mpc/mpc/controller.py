@@ -288,16 +288,12 @@ class FormationMPC:
         guess = self._guess
         if self.settings.warm_start != "best" or not np.all(np.isfinite(p)):
             return guess, "eq13"
-        roll = np.asarray(self.problem.rollout_fn(p, self._K), dtype=float).reshape(-1)
+        rho = getattr(self.solver, "penalty", 10.0)
+        roll, mg, mr = self.problem.start_fn(guess, p, self._K, rho)
+        roll = np.asarray(roll, dtype=float).reshape(-1)
         if not np.all(np.isfinite(roll)):
             return guess, "eq13"
-        rho = getattr(self.solver, "penalty", 10.0)
-
-        def merit(u: NDArray[np.float64]) -> float:
-            J, h = self.problem.merit_parts_fn(u, p)
-            return float(J) + rho * float(np.sum(np.maximum(np.asarray(h), 0.0)))
-
-        m_guess, m_roll = merit(guess), merit(roll)
+        m_guess, m_roll = float(mg), float(mr)
         if np.isfinite(m_roll) and not (m_guess <= BEST_START_FACTOR * m_roll):
             return roll, "rollout"
         return guess, "eq13"

@@ -378,6 +378,18 @@ class MPCProblem:
                 *[arc_step_sym(pr[3 * f : 3 * f + 3], un[2 * f : 2 * f + 2], dt) for f in range(nf)]
             )
         self.rollout_fn = ca.Function("fmpc_rollout", [p, gains], [ca.vertcat(*roll)])
+        # The roll-out and the merits of both candidate first guesses in one call.
+        guess_sym = ca.SX.sym("guess", self.n_u)
+        rho = ca.SX.sym("rho")
+        roll_v = ca.vertcat(*roll)
+
+        def merit(plan: ca.SX) -> ca.SX:
+            Jm, hm = self.merit_parts_fn(plan, p)
+            return Jm + rho * ca.sum1(ca.fmax(hm, 0)) if self.n_h else Jm
+
+        self.start_fn = ca.Function(
+            "fmpc_start", [guess_sym, p, gains, rho], [roll_v, merit(guess_sym), merit(roll_v)]
+        )
         self.finish_fn = ca.Function(
             "fmpc_finish",
             [u, p, gains],
@@ -439,6 +451,7 @@ class MPCProblem:
 
     def _compile(self) -> None:
         names = (
+            "start_fn",
             "qp_fn",
             "linesearch_fn",
             "merit_parts_fn",
