@@ -165,3 +165,27 @@ def test_team_pattern_that_cannot_turn_is_warned(tmp_path, capsys):
     err = capsys.readouterr().err
     assert "f10 would need v = " in err and "> v_max" in err  # the outer robot
     assert "drive backwards" in err  # an inner one
+
+
+@pytest.mark.parametrize(("exc", "status"), [(RuntimeError("solver died"), "failed"),
+                                             (KeyboardInterrupt(), "interrupted")])
+def test_a_run_stopped_midway_keeps_what_it_computed(tmp_path, monkeypatch, exc, status):
+    from formation_mpc.mpc import FormationMPC
+
+    real = FormationMPC.step
+    calls = {"n": 0}
+
+    def flaky(self, t, poses, leader):
+        calls["n"] += 1
+        if calls["n"] > 30:
+            raise exc
+        return real(self, t, poses, leader)
+
+    monkeypatch.setattr(FormationMPC, "step", flaky)
+    assert main(["run", "paper-fig2", "--out", str(tmp_path), "--quiet", "--no-plot"]) == 1
+    m = json.loads((tmp_path / "metrics.json").read_text())
+    assert m["status"] == status
+    assert "t = 6.000 s" in m["reason"]
+    cols = read_trajectory(tmp_path / "trajectory.csv")
+    assert len(cols["t"]) == 31  # 30 completed steps and the poses where it stopped
+    assert not list(tmp_path.glob(".*"))  # no temporary files left behind

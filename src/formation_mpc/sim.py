@@ -25,7 +25,60 @@ from formation_mpc.leaders.views import HeldLeader
 from formation_mpc.results import DIAGNOSTIC_COLUMNS, SimResult
 from formation_mpc.robot import RobotSpec, arc_step
 
-__all__ = ["Controller", "Disturbances", "closed_loop", "simulate"]
+__all__ = ["Controller", "Disturbances", "RunLog", "closed_loop", "simulate"]
+
+
+class RunLog:
+    """What a closed loop has recorded so far; a run that stops early keeps all of it.
+
+    Attributes:
+        times: Sample times.
+        poses: Follower poses at each sample.
+        commands: Commands applied over each completed step.
+        diags: Diagnostic columns, one value per completed step.
+        status: ``"completed"``, ``"failed"`` or ``"interrupted"``.
+        reason: Why the run stopped early.
+    """
+
+    def __init__(self, step: float) -> None:
+        self.step = step
+        self.times: list[float] = []
+        self.poses: list[NDArray[np.float64]] = []
+        self.commands: list[NDArray[np.float64]] = []
+        self.diags: dict[str, list[Any]] = {}
+        self.status, self.reason = "completed", ""
+
+    def sample(self, t: float, poses: NDArray[np.float64]) -> None:
+        """Record the poses at the start of a step."""
+        self.times.append(t)
+        self.poses.append(poses.copy())
+
+    def applied(self, command: NDArray[np.float64], row: dict[str, Any]) -> None:
+        """Record a step's command and diagnostics (columns seen late are padded)."""
+        n = len(self.commands)
+        for key in list(self.diags) + [c for c in row if c not in self.diags]:
+            self.diags.setdefault(key, [""] * n).append(row.get(key, ""))
+        self.commands.append(command)
+
+    def stopped(self, exc: BaseException, t: float) -> None:
+        """Record why the run stopped early."""
+        if isinstance(exc, KeyboardInterrupt):
+            self.status, self.reason = "interrupted", f"interrupted by the user at t = {t:.3f} s"
+        else:
+            self.status = "failed"
+            self.reason = f"{type(exc).__name__} at t = {t:.3f} s: {exc}"
+
+    def close(self, poses: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """Sample times and poses, the final poses last (a sample without command dropped)."""
+        n = len(self.commands)
+        times = [*self.times[:n], n * self.step]
+        return np.asarray(times), np.asarray([*self.poses[:n], poses.copy()])
+
+    def diagnostics(self) -> dict[str, list[Any]]:
+        """Diagnostic columns, the documented ones first."""
+        ordered = {c: self.diags[c] for c in DIAGNOSTIC_COLUMNS if c in self.diags}
+        ordered.update({c: v for c, v in self.diags.items() if c not in ordered})
+        return ordered
 
 
 @dataclass(frozen=True)
@@ -153,51 +206,34 @@ def closed_loop(
     poses = np.asarray(initial_poses, dtype=float).reshape(nf, 3).copy()
     names = follower_names or ["j", "k", "l", "m"][:nf]
     n_steps = round(duration / step)
-    times: list[float] = []
-    f_poses: list[NDArray[np.float64]] = []
-    commands: list[NDArray[np.float64]] = []
-    diags: dict[str, list[Any]] = {}
-    status, reason = "completed", ""
+    log = RunLog(step)
     controller.reset()
     k = 0
     try:
         for k in range(n_steps):
             t = k * step
-            times.append(t)
-            f_poses.append(poses.copy())
+            log.sample(t, poses)
             measured = poses
             if np.any(sig_pose > 0):
                 measured = poses + rng.normal(0.0, 1.0, poses.shape) * sig_pose
             u, info = controller.step(t, measured, channel.view(t))
             cmd = robot.saturate(np.asarray(u, dtype=float).reshape(nf, 2))
-            row = _diag_row(info)
-            for key in list(diags) + [c for c in row if c not in diags]:
-                diags.setdefault(key, [""] * len(commands)).append(row.get(key, ""))
             if dist.input_delay:
                 pending.append(cmd)
                 cmd = pending.popleft()
-            commands.append(cmd)
+            log.applied(cmd, _diag_row(info))
             executed = cmd
             if np.any(sig_act > 0):
                 executed = cmd + rng.normal(0.0, 1.0, cmd.shape) * sig_act
             poses = arc_step(poses, executed, step)
             if progress is not None:
                 progress(k + 1, n_steps)
-        k = n_steps
-    except KeyboardInterrupt:
-        status, reason = "interrupted", f"interrupted by the user at t = {k * step:.3f} s"
-    except Exception as exc:  # a failed run still returns what it computed
-        status, reason = "failed", f"{type(exc).__name__} at t = {k * step:.3f} s: {exc}"
-    # Drop a sample whose command was never computed; then add the final poses.
-    del times[len(commands) :]
-    del f_poses[len(commands) :]
-    times.append(len(commands) * step)
-    f_poses.append(poses.copy())
-    t_arr = np.asarray(times)
+    except (KeyboardInterrupt, Exception) as exc:  # a stopped run keeps what it computed
+        log.stopped(exc, k * step)
+    t_arr, f_poses = log.close(poses)
     track = leader.sample(t_arr)
     states = np.array([model.states(track.poses[i], f_poses[i]) for i in range(len(t_arr))])
-    ordered = {c: diags[c] for c in DIAGNOSTIC_COLUMNS if c in diags}
-    ordered.update({c: v for c, v in diags.items() if c not in ordered})
+    commands = log.commands
     return SimResult(
         name=name,
         model=model.name,
@@ -206,16 +242,16 @@ def closed_loop(
         leader_poses=track.poses,
         leader_inputs=track.inputs,
         follower_names=list(names),
-        follower_poses=np.asarray(f_poses),
+        follower_poses=f_poses,
         commands=np.asarray(commands).reshape(len(commands), nf, 2),
         state_names=list(model.state_names),
         angle_states=list(model.angle_states),
         states=states,
         desired=model.desired.copy(),
         limits={"v_min": robot.v_min, "v_max": robot.v_max, "w_max": robot.w_max, "d": robot.d},
-        diagnostics=ordered,
-        status=status,
-        reason=reason,
+        diagnostics=log.diagnostics(),
+        status=log.status,
+        reason=log.reason,
         controller=getattr(controller, "name", type(controller).__name__),
         stage_weights=[] if stage_weights is None else [float(x) for x in np.ravel(stage_weights)],
         links=paper_links(model.name, list(names), model.desired),

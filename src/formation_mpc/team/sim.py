@@ -17,8 +17,9 @@ from numpy.typing import ArrayLike, NDArray
 
 from formation_mpc.formations import DistanceDistanceModel, LPsiModel
 from formation_mpc.leaders.base import Leader
-from formation_mpc.results import DIAGNOSTIC_COLUMNS, SimResult
+from formation_mpc.results import SimResult
 from formation_mpc.robot import RobotSpec, arc_step
+from formation_mpc.sim import RunLog
 from formation_mpc.team.graph import LEADER, FormationGraph
 
 __all__ = ["formation_states", "min_clearance", "min_separation", "simulate_team"]
@@ -102,36 +103,26 @@ def simulate_team(
     obst = np.zeros((0, 3)) if obstacles is None else np.asarray(obstacles, float).reshape(-1, 3)
     models = _link_models(graph, robot.d)
     n_steps = round(duration / step)
-    times, f_poses, commands = [], [], []
-    diags: dict[str, list[Any]] = {}
-    status, reason = "completed", ""
+    log = RunLog(step)
     controller.reset()
     k = 0
     try:
         for k in range(n_steps):
             t = k * step
-            times.append(t)
-            f_poses.append(poses.copy())
+            log.sample(t, poses)
             u, info = controller.step(t, poses, leader)
             cmd = robot.saturate(np.asarray(u, dtype=float).reshape(n, 2))
             row = info.as_row() if hasattr(info, "as_row") else dict(info)
             row["min_separation"] = min_separation(poses)
             row["min_clearance"] = min_clearance(poses, obst)
-            for key in list(diags) + [c for c in row if c not in diags]:
-                diags.setdefault(key, [""] * len(commands)).append(row.get(key, ""))
-            commands.append(cmd)
+            log.applied(cmd, row)
             poses = arc_step(poses, cmd, step)
             if progress is not None:
                 progress(k + 1, n_steps)
-    except KeyboardInterrupt:
-        status, reason = "interrupted", f"interrupted by the user at t = {k * step:.3f} s"
-    except Exception as exc:  # a failed run still returns what it computed
-        status, reason = "failed", f"{type(exc).__name__} at t = {k * step:.3f} s: {exc}"
-    del times[len(commands) :]
-    del f_poses[len(commands) :]
-    times.append(len(commands) * step)
-    f_poses.append(poses.copy())
-    t_arr = np.asarray(times)
+    except (KeyboardInterrupt, Exception) as exc:  # a stopped run keeps what it computed
+        log.stopped(exc, k * step)
+    t_arr, f_poses = log.close(poses)
+    commands = log.commands
     track = leader.sample(t_arr)
     states = np.array(
         [formation_states(graph, models, track.poses[i], f_poses[i]) for i in range(len(t_arr))]
@@ -145,8 +136,6 @@ def simulate_team(
         angles += lk.angle_states
         owners += [i, i]
         desired += list(lk.desired)
-    ordered = {c: diags[c] for c in DIAGNOSTIC_COLUMNS if c in diags}
-    ordered.update({c: v for c, v in diags.items() if c not in ordered})
     # psi states are wrapped near their desired values, like the paper's models
     return SimResult(
         name=name,
@@ -156,16 +145,16 @@ def simulate_team(
         leader_poses=track.poses,
         leader_inputs=track.inputs,
         follower_names=names,
-        follower_poses=np.asarray(f_poses),
+        follower_poses=f_poses,
         commands=np.asarray(commands).reshape(len(commands), n, 2),
         state_names=state_names,
         angle_states=angles,
         states=states,
         desired=np.asarray(desired),
         limits={"v_min": robot.v_min, "v_max": robot.v_max, "w_max": robot.w_max, "d": robot.d},
-        diagnostics=ordered,
-        status=status,
-        reason=reason,
+        diagnostics=log.diagnostics(),
+        status=log.status,
+        reason=log.reason,
         controller=getattr(controller, "name", type(controller).__name__),
         stage_weights=[] if stage_weights is None else [float(x) for x in np.ravel(stage_weights)],
         state_followers=owners,
