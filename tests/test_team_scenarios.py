@@ -60,9 +60,10 @@ def test_team_paper_fig2_is_the_paper_run(runs):
 @pytest.mark.xfail(
     strict=True,
     reason=(
-        "known failure: in a 20-robot l-psi chain the lemniscate's tight turns (radius ~1 m) "
-        "excite errors that grow down the chain (measured 0.34 m / 1.6 rad over the last 10 s, "
-        "from the 7th robot on); see README"
+        "known failure: in a 20-robot l-psi chain the lemniscate's changing curvature "
+        "excites errors that grow down the chain (measured 0.34 m / 1.6 rad over the last 10 s, "
+        "from the 7th robot on; the column settles on lines and on 4 m and 1 m circles); "
+        "see README"
     ),
 )
 def test_column_of_twenty_behind_a_lemniscate_settles(runs):
