@@ -167,8 +167,10 @@ def test_team_pattern_that_cannot_turn_is_warned(tmp_path, capsys):
     assert "drive backwards" in err  # an inner one
 
 
-@pytest.mark.parametrize(("exc", "status"), [(RuntimeError("solver died"), "failed"),
-                                             (KeyboardInterrupt(), "interrupted")])
+@pytest.mark.parametrize(
+    ("exc", "status"),
+    [(RuntimeError("solver died"), "failed"), (KeyboardInterrupt(), "interrupted")],
+)
 def test_a_run_stopped_midway_keeps_what_it_computed(tmp_path, monkeypatch, exc, status):
     from formation_mpc.mpc import FormationMPC
 

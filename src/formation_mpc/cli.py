@@ -160,10 +160,13 @@ def _cmd_paper(args: argparse.Namespace) -> int:
     from formation_mpc.reproduce import reproduce_paper
 
     t0 = time.perf_counter()
-    summary = reproduce_paper(
+    summary, all_completed = reproduce_paper(
         Path(args.out), baseline=not args.no_baseline, progress=not args.quiet, echo=print
     )
     print(f"wrote {summary} ({time.perf_counter() - t0:.1f} s)")
+    if not all_completed:
+        print("some runs did not complete: see the status column of the summary", file=sys.stderr)
+        return EXIT_FAILED
     return EXIT_OK
 
 
@@ -171,6 +174,8 @@ def _cmd_robustness(args: argparse.Namespace) -> int:
     from formation_mpc.robustness import robustness_table
 
     sc = _load(args.scenario)
+    if getattr(sc, "is_team", False):
+        raise ValueError("robustness: team scenarios are not supported yet; use l-psi or l-l")
     out = Path(args.out) if args.out else Path("results") / sc.name / "robustness"
     path = robustness_table(
         sc,
@@ -191,18 +196,26 @@ def build_parser() -> argparse.ArgumentParser:
         description="Leader-following formation control of unicycle robots by MPC.",
     )
     p.add_argument("--debug", action="store_true", help="show tracebacks on errors")
+    common = argparse.ArgumentParser(add_help=False)
+    common.add_argument(
+        "--debug", action="store_true", default=argparse.SUPPRESS, help="show tracebacks on errors"
+    )
     sub = p.add_subparsers(dest="command", required=True)
 
-    s = sub.add_parser("list", help="list the registered scenarios")
+    s = sub.add_parser(parents=[common], name="list", help="list the registered scenarios")
     s.set_defaults(func=_cmd_list)
 
-    s = sub.add_parser("validate", help="check scenario files without running them")
+    s = sub.add_parser(
+        parents=[common], name="validate", help="check scenario files without running them"
+    )
     s.add_argument(
         "scenarios", nargs="+", metavar="SCENARIO", help="a registered name or a YAML path"
     )
     s.set_defaults(func=_cmd_validate)
 
-    s = sub.add_parser("run", help="simulate a scenario and write results/<name>/")
+    s = sub.add_parser(
+        parents=[common], name="run", help="simulate a scenario and write results/<name>/"
+    )
     s.add_argument("scenario", metavar="SCENARIO", help="a registered name or a YAML path")
     s.add_argument("--out", help="output folder (default results/<name>)")
     s.add_argument(
@@ -215,12 +228,18 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--quiet", action="store_true", help="no progress line")
     s.set_defaults(func=_cmd_run)
 
-    s = sub.add_parser("plot", help="draw the three panels of a results folder")
+    s = sub.add_parser(
+        parents=[common], name="plot", help="draw the three panels of a results folder"
+    )
     s.add_argument("results_dir", metavar="RESULTS_DIR")
     s.add_argument("--out", help="PNG path (default RESULTS_DIR/figure.png)")
     s.set_defaults(func=_cmd_plot)
 
-    s = sub.add_parser("animate", help="animate a results folder as a GIF (or MP4 with ffmpeg)")
+    s = sub.add_parser(
+        parents=[common],
+        name="animate",
+        help="animate a results folder as a GIF (or MP4 with ffmpeg)",
+    )
     s.add_argument("results_dir", metavar="RESULTS_DIR")
     s.add_argument("--out", help="output file (default RESULTS_DIR/animation.gif, or .mp4)")
     s.add_argument("--fps", type=float, default=10, help="frames per second (default 10)")
@@ -229,7 +248,11 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--mp4", action="store_true", help="write an MP4 through ffmpeg")
     s.set_defaults(func=_cmd_animate)
 
-    s = sub.add_parser("robustness", help="formation error under noise, delay and leader loss")
+    s = sub.add_parser(
+        parents=[common],
+        name="robustness",
+        help="formation error under noise, delay and leader loss",
+    )
     s.add_argument("scenario", metavar="SCENARIO", help="a registered name or a YAML path")
     s.add_argument("--out", help="output folder (default results/<name>/robustness)")
     s.add_argument("--seed", type=int, default=0, help="seed of the disturbances (default 0)")
@@ -237,7 +260,9 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--quiet", action="store_true", help="no progress lines")
     s.set_defaults(func=_cmd_robustness)
 
-    s = sub.add_parser("paper", help="reproduce every simulation of the paper (figures 2-9)")
+    s = sub.add_parser(
+        parents=[common], name="paper", help="reproduce every simulation of the paper (figures 2-9)"
+    )
     s.add_argument("--out", default="results/paper", help="output folder (default results/paper)")
     s.add_argument(
         "--no-baseline", action="store_true", help="skip the feedback-linearisation runs"

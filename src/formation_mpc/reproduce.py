@@ -48,11 +48,11 @@ def _row(m: dict[str, Any]) -> dict[str, Any]:
 def summary_table(rows: list[dict[str, Any]], limits: dict[str, float]) -> str:
     """A Markdown table of the reproduction, one row per scenario and controller."""
     head = (
-        "| scenario | controller | settling time (s) | final max abs l~ (m) "
+        "| scenario | controller | status | settling time (s) | final max abs l~ (m) "
         "| final max abs psi~ (rad) "
         "| RMS l~ (m) | RMS psi~ (rad) | v range (m/s) | w range (rad/s) | in limits "
         "| solve ms median / max | iterations mean / max | closed-loop cost |\n"
-        "|---|---|---|---|---|---|---|---|---|---|---|---|---|\n"
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n"
     )
     lines = []
     for r in rows:
@@ -60,7 +60,8 @@ def summary_table(rows: list[dict[str, Any]], limits: dict[str, float]) -> str:
         it = r["iterations"]
         its = f"{it['mean']:.1f} / {it['max']}" if it else "-"
         lines.append(
-            f"| {r['scenario']} | {r['controller']} | {_fmt(r['settling_time'], '.1f')} "
+            f"| {r['scenario']} | {r['controller']} | {r['status']} "
+            f"| {_fmt(r['settling_time'], '.1f')} "
             f"| {r['final_l']:.1e} | {r['final_psi']:.1e} | {r['rms_l']:.3f} | {r['rms_psi']:.3f} "
             f"| {r['v_range'][0]:.2f} .. {r['v_range'][1]:.2f} "
             f"| {r['w_range'][0]:.2f} .. {r['w_range'][1]:.2f} "
@@ -84,13 +85,14 @@ def reproduce_paper(
     progress: bool = False,
     echo: Callable[[str], Any] = lambda s: None,
     scenarios: tuple[str, ...] = PAPER_SCENARIOS,
-) -> Path:
+) -> tuple[Path, bool]:
     """Run the paper's scenarios with the MPC (and the baseline), write figures and a summary.
 
     Returns:
-        The path of ``summary.md``.
+        The path of ``summary.md``, and whether every run completed.
     """
     from formation_mpc.cli import _summary_line, run_one
+    from formation_mpc.output import atomic_write_text
     from formation_mpc.scenarios import load_scenario
 
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -114,9 +116,9 @@ def reproduce_paper(
     text = "# Reproduction of the paper's section 5\n\n" + summary_table(rows, limits)
     if "paper-fig5" in results and "paper-fig6" in results:
         text += "\n" + _approach_note(results["paper-fig5"], results["paper-fig6"])
-    (out_dir / "summary.md").write_text(text)
-    (out_dir / "summary.json").write_text(json.dumps(rows, indent=2, default=str) + "\n")
-    return out_dir / "summary.md"
+    atomic_write_text(out_dir / "summary.md", text)
+    atomic_write_text(out_dir / "summary.json", json.dumps(rows, indent=2, default=str) + "\n")
+    return out_dir / "summary.md", all(r["status"] == "completed" for r in rows)
 
 
 def approach_distance(result: Any, t: float) -> float:

@@ -287,6 +287,7 @@ def save_figure(fig: Figure, path: str | Path, *, dpi: int = DPI) -> Path:
     try:
         with os.fdopen(fd, "wb") as fh:
             fig.savefig(fh, format="png", dpi=dpi)
+        os.chmod(tmp, 0o644)  # mkstemp makes it private; figures are for sharing
         os.replace(tmp, dest)
     except BaseException:
         with contextlib.suppress(OSError):

@@ -125,8 +125,14 @@ def compile_functions(
         return _fallback(originals, f"could not load {lib}: {exc}")
     seconds = 0.0 if cached else time.perf_counter() - t0
     if not cached:
-        _log.info("compiled %s (%d kB of C, %s) in %.1f s; cached in %s",
-                  tag, len(source) // 1000, opt, seconds, folder)
+        _log.info(
+            "compiled %s (%d kB of C, %s) in %.1f s; cached in %s",
+            tag,
+            len(source) // 1000,
+            opt,
+            seconds,
+            folder,
+        )
     return compiled, CompileInfo(True, cached, seconds, str(lib))
 
 

@@ -51,8 +51,8 @@ class MPCSettings:
         warm_start: ``"paper"``: every step starts from the constructed plan of eq. 13 (the
             previous plan shifted, the terminal law filling the last interval). ``"best"``
             (default): also roll out the feed-forward law ``G^-1 (F u_ref + K z)`` from the
-            measured state and start from whichever of the two has the lower merit (cost
-            plus penalised terminal-region violation).
+            measured state and start from it when its merit (cost plus penalised
+            terminal-region violation) is ``BEST_START_FACTOR`` (10) times lower.
         rate_weight: Weights ``(r_v, r_w)`` of a penalty on the change of each input from
             one interval to the next (the first against the last command applied),
             ``r dt (u_n - u_{n-1})^2``. The paper has none (``(0, 0)``, the default); a small

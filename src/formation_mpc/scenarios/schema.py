@@ -1923,10 +1923,24 @@ class Scenario(_Section):
                     f"at step {_fmt(self.mpc.step)} s)",
                 )
             )
+        elif round(steps) < 1:
+            problems.append(
+                (
+                    "duration",
+                    f"must cover at least one control step (mpc.step = {_fmt(self.mpc.step)} s), "
+                    f"got {_fmt(self.duration)} s",
+                )
+            )
         else:
             speed = _leader_speed_problem(self)
             if speed is not None:
                 problems.append(speed)
+        if self.model == TEAM_MODEL and self.disturbances != DisturbancesConfig():
+            problems.append(
+                ("disturbances", "not yet supported for model team; allowed: l-psi, l-l")
+            )
+        if self.model == TEAM_MODEL and self.mpc.input_delay:
+            problems.append(("mpc.input_delay", "not yet supported for model team; allowed: 0"))
         if self.model == TEAM_MODEL and self.safety_radius is not None and not problems:
             problem = self._safety_problem(self.safety_radius)
             if problem is not None:
