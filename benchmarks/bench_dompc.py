@@ -6,7 +6,7 @@
 Both controllers solve the paper's problem on ``paper-fig2`` (l-psi) and ``paper-fig7``
 (l-l): horizon 2 s, step 0.2 s (N = 10), stage cost z'Pz with P = 0.5 I, terminal cost
 1/2 z'Sz with S = I, no input weight, 0 <= v <= 0.8, |w| <= pi/2. Both closed loops run
-through :func:`formation_mpc.sim.closed_loop`: the same exact-arc plant
+through :func:`formation_mpc.sim.simulate`: the same exact-arc plant
 (:func:`formation_mpc.robot.arc_step`), the same leader, the same saturation.
 
 do-mpc is set up the way its documentation shows: a continuous-time model (follower poses
@@ -67,7 +67,7 @@ from formation_mpc.formations.base import FormationModel
 from formation_mpc.metrics import closed_loop_cost
 from formation_mpc.robot import RobotSpec
 from formation_mpc.scenarios import load_scenario
-from formation_mpc.sim import closed_loop
+from formation_mpc.sim import simulate
 
 with warnings.catch_warnings():
     # do-mpc announces its optional extras (ONNX, opcua, torch) on import.
@@ -318,20 +318,8 @@ def build_row(spec: RowSpec, scenario: Any) -> tuple[Any, dict[str, Any]]:
 def run_once(spec: RowSpec, scenario: Any, n_steps: int) -> dict[str, Any]:
     """Build the controller, run the closed loop, and measure it."""
     ctrl, build = build_row(spec, scenario)
-    model = build_model(scenario)
     step = scenario.mpc.step
-    result = closed_loop(
-        model=model,
-        robot=scenario.robot_spec(),
-        leader=scenario.build_leader(),
-        initial_poses=scenario.initial_poses,
-        duration=n_steps * step,
-        step=step,
-        controller=ctrl,
-        name=scenario.name,
-        follower_names=scenario.follower_names,
-        stage_weights=scenario.mpc.P,
-    )
+    result = simulate(scenario, ctrl, duration=n_steps * step)
     times = ctrl.times
     out: dict[str, Any] = dict(step_stats(times))
     out.update(build)

@@ -54,7 +54,7 @@ from _common import (
 from formation_mpc.build import build_controller, build_model
 from formation_mpc.metrics import closed_loop_cost
 from formation_mpc.scenarios import load_scenario
-from formation_mpc.sim import closed_loop
+from formation_mpc.sim import simulate
 
 SCENARIOS = ("paper-fig2", "paper-fig7")
 NS = (5, 10, 20, 30, 40, 50)
@@ -86,18 +86,7 @@ def run_once(scenario: Any, N: int, mode: str, n_steps: int) -> dict[str, Any]:
     ci = inner.problem.compile_info
     settings = dataclasses.asdict(inner.settings)
     ctrl = TimedFormationMPC(inner)
-    result = closed_loop(
-        model=model,
-        robot=scenario.robot_spec(),
-        leader=scenario.build_leader(),
-        initial_poses=scenario.initial_poses,
-        duration=n_steps * step,
-        step=step,
-        controller=ctrl,
-        name=scenario.name,
-        follower_names=scenario.follower_names,
-        stage_weights=scenario.mpc.P,
-    )
+    result = simulate(scenario, ctrl, duration=n_steps * step)
     out: dict[str, Any] = dict(step_stats(ctrl.times))
     ms = np.asarray(ctrl.times) * 1e3
     out.update(

@@ -3,11 +3,11 @@
 import numpy as np
 import pytest
 
-from formation_mpc.build import build_controller, build_model
+from formation_mpc.build import build_controller
 from formation_mpc.leaders import HeldLeader
 from formation_mpc.reproduce import PAPER_SCENARIOS
 from formation_mpc.scenarios import load_scenario
-from formation_mpc.sim import Disturbances, closed_loop
+from formation_mpc.sim import Disturbances, simulate
 
 # Issue 5: with 1 cm / 0.01 rad of pose noise the errors over the last 10 s stay below
 # three times the noise-free thresholds of issue 3 (0.02 m, 0.05 rad).
@@ -15,19 +15,7 @@ L_TOL, PSI_TOL = 3 * 0.02, 3 * 0.05
 
 
 def run(name, dist, duration=None):
-    sc = load_scenario(name)
-    model = build_model(sc)
-    return closed_loop(
-        model=model,
-        robot=sc.robot_spec(),
-        leader=sc.build_leader(),
-        initial_poses=sc.initial_poses,
-        duration=duration or sc.duration,
-        step=sc.mpc.step,
-        controller=build_controller(sc, model=model),
-        stage_weights=sc.mpc.P,
-        disturbances=dist,
-    )
+    return simulate(load_scenario(name), duration=duration, disturbances=dist)
 
 
 @pytest.mark.parametrize("name", PAPER_SCENARIOS)
@@ -77,20 +65,10 @@ def test_unknown_future_and_lost_messages_still_form_the_pattern():
 
 def test_known_input_delay_is_compensated():
     sc = load_scenario("paper-fig2")
-    model = build_model(sc)
     tails = {}
     for comp in (0, 1):
-        ctrl = build_controller(sc, model=model, input_delay=comp)
-        res = closed_loop(
-            model=model,
-            robot=sc.robot_spec(),
-            leader=sc.build_leader(),
-            initial_poses=sc.initial_poses,
-            duration=sc.duration,
-            step=0.2,
-            controller=ctrl,
-            disturbances=Disturbances(input_delay=1),
-        )
+        ctrl = build_controller(sc, input_delay=comp)
+        res = simulate(sc, ctrl, disturbances=Disturbances(input_delay=1))
         tails[comp] = np.abs(res.errors[res.times >= 30.0]).max()
     # Measured: 0.24 uncompensated; 7e-15 when the MPC predicts through the delay.
     assert tails[0] > 0.1

@@ -10,7 +10,7 @@ from typing import Any
 import numpy as np
 
 from formation_mpc.metrics import compute_metrics
-from formation_mpc.sim import Disturbances, closed_loop
+from formation_mpc.sim import Disturbances, simulate
 
 __all__ = ["ROBUSTNESS_CASES", "robustness_table"]
 
@@ -68,24 +68,15 @@ def robustness_table(
     Returns:
         The path of ``robustness.md`` (``robustness.json`` beside it).
     """
-    from formation_mpc.build import build_controller, build_model
+    from formation_mpc.build import build_controller
 
-    model = build_model(scenario)
     rows = []
     for label, case in ROBUSTNESS_CASES:
         kw = {k: v for k, v in case.items() if not k.startswith("_")}
         overrides = {"input_delay": case["_compensate"]} if "_compensate" in case else {}
-        res = closed_loop(
-            model=model,
-            robot=scenario.robot_spec(),
-            leader=scenario.build_leader(),
-            initial_poses=scenario.initial_poses,
-            duration=scenario.duration,
-            step=scenario.mpc.step,
-            controller=build_controller(scenario, controller, model=model, **overrides),
-            name=scenario.name,
-            follower_names=scenario.follower_names,
-            stage_weights=scenario.mpc.P,
+        res = simulate(
+            scenario,
+            build_controller(scenario, controller, **overrides),
             disturbances=Disturbances(seed=seed, **kw),
         )
         row = {"case": label, **_summary(res)}

@@ -292,6 +292,8 @@ def simulate(
     controller: Controller | str = "mpc",
     *,
     progress: Callable[[int, int], None] | None = None,
+    duration: float | None = None,
+    disturbances: Disturbances | None = None,
 ) -> SimResult:
     """Run a scenario in closed loop.
 
@@ -300,13 +302,16 @@ def simulate(
         controller: A controller object, or ``"mpc"`` / ``"fl"`` to build one from the
             scenario (see :func:`formation_mpc.build.build_controller`).
         progress: Called as ``progress(k, n_steps)`` after each step.
+        duration: Simulated time (s) in place of the scenario's.
+        disturbances: Disturbances in place of the scenario's (l-psi and l-l only).
     """
     from formation_mpc.build import build_controller, build_model
 
     if getattr(scenario, "is_team", False):
         return _simulate_team_scenario(scenario, controller, progress)
     model = build_model(scenario)
-    dist = Disturbances.from_config(getattr(scenario, "disturbances", None))
+    if disturbances is None:
+        disturbances = Disturbances.from_config(getattr(scenario, "disturbances", None))
     ctrl = (
         build_controller(scenario, controller, model=model)
         if isinstance(controller, str)
@@ -317,14 +322,14 @@ def simulate(
         robot=scenario.robot_spec(),
         leader=scenario.build_leader(),
         initial_poses=scenario.initial_poses,
-        duration=scenario.duration,
+        duration=scenario.duration if duration is None else duration,
         step=scenario.mpc.step,
         controller=ctrl,
         name=scenario.name,
         follower_names=scenario.follower_names,
         stage_weights=scenario.mpc.P,
         progress=progress,
-        disturbances=dist,
+        disturbances=disturbances,
     )
 
 
