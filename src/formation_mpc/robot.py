@@ -11,6 +11,7 @@ shape ``(n, 3)`` (inputs ``(2,)`` or ``(n, 2)``) and returns the same leading sh
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import casadi as ca
@@ -60,6 +61,12 @@ class RobotSpec:
         if not self.v_min < self.v_max:
             raise ValueError(f"robot.v_min: must be below v_max={self.v_max}, got {self.v_min}")
 
+    @functools.cached_property
+    def _bounds(self) -> NDArray[np.float64]:
+        bounds = np.array([[self.v_min, -self.w_max], [self.v_max, self.w_max]])
+        bounds.setflags(write=False)
+        return bounds
+
     @property
     def lower(self) -> NDArray[np.float64]:
         """Lower input bound ``[v_min, -w_max]``."""
@@ -77,11 +84,12 @@ class RobotSpec:
         command a robot may be sent, whatever produced ``u``.
         """
         arr = np.array(u, dtype=float)
-        arr = np.where(np.isfinite(arr), arr, 0.0)
+        bad = ~np.isfinite(arr)
         flat = arr.reshape(-1, 2)
-        flat[:, 0] = np.clip(flat[:, 0], self.v_min, self.v_max)
-        flat[:, 1] = np.clip(flat[:, 1], -self.w_max, self.w_max)
-        return flat.reshape(arr.shape)
+        np.clip(flat, self._bounds[0], self._bounds[1], out=flat)
+        if bad.any():
+            arr[bad] = 0.0
+        return arr
 
     def contains(self, u: ArrayLike, tol: float = 0.0) -> bool:
         """Whether every input pair in ``u`` lies in ``U`` (inflated by ``tol``)."""

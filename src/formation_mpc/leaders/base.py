@@ -39,6 +39,20 @@ class LeaderState:
         return np.array([self.v, self.w])
 
 
+def _unwrap(angles: NDArray[np.float64]) -> NDArray[np.float64]:
+    """``numpy.unwrap`` of a 1-D array of angles (period ``2 pi``), with less overhead."""
+    if angles.shape[0] < 2:
+        return angles
+    jumps = np.diff(angles)
+    wrapped = np.mod(jumps + np.pi, 2.0 * np.pi) - np.pi
+    wrapped[(wrapped == -np.pi) & (jumps > 0)] = np.pi
+    correction = wrapped - jumps
+    correction[np.abs(jumps) < np.pi] = 0.0
+    out = angles.copy()
+    out[1:] += np.cumsum(correction)
+    return out
+
+
 @dataclass(frozen=True)
 class LeaderTrack:
     """The leader sampled at several instants.
@@ -70,13 +84,20 @@ class Leader(ABC):
         """Poses and inputs at the given times (heading unwrapped along ``times``)."""
         t = np.atleast_1d(np.asarray(times, dtype=float))
         p, dp, ddp = self.derivatives(t)
-        speed2 = dp[:, 0] ** 2 + dp[:, 1] ** 2
-        v = np.sqrt(speed2)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            w = np.where(speed2 > 0, (dp[:, 0] * ddp[:, 1] - dp[:, 1] * ddp[:, 0]) / speed2, 0.0)
-        theta = np.unwrap(np.arctan2(dp[:, 1], dp[:, 0]))
-        poses = np.column_stack([p[:, 0], p[:, 1], theta])
-        return LeaderTrack(times=t, poses=poses, inputs=np.column_stack([v, w]))
+        dx, dy = dp[:, 0], dp[:, 1]
+        speed2 = dx * dx + dy * dy
+        inputs = np.empty((t.shape[0], 2))
+        np.sqrt(speed2, out=inputs[:, 0])
+        moving = speed2 > 0
+        if moving.all():
+            inputs[:, 1] = (dx * ddp[:, 1] - dy * ddp[:, 0]) / speed2
+        else:
+            with np.errstate(divide="ignore", invalid="ignore"):
+                inputs[:, 1] = np.where(moving, (dx * ddp[:, 1] - dy * ddp[:, 0]) / speed2, 0.0)
+        poses = np.empty((t.shape[0], 3))
+        poses[:, :2] = p
+        poses[:, 2] = _unwrap(np.arctan2(dy, dx))
+        return LeaderTrack(times=t, poses=poses, inputs=inputs)
 
     def state(self, t: float) -> LeaderState:
         """The leader at time ``t``."""

@@ -93,7 +93,11 @@ def _times(t: ArrayLike) -> NDArray[np.float64]:
 
 
 def _stack(x: NDArray[np.float64], y: NDArray[np.float64]) -> NDArray[np.float64]:
-    return np.column_stack([x, y]).astype(float, copy=False)
+    x, y = np.broadcast_arrays(x, y)
+    out = np.empty((x.shape[0], 2))
+    out[:, 0] = x
+    out[:, 1] = y
+    return out
 
 
 # --------------------------------------------------------------------------- analytic paths

@@ -259,8 +259,8 @@ class FormationMPC:
         if plan is None:
             plan, fallback = self._fallback_plan(guess, track, poses)
         finished = self._finish(plan, p)
-        command = self.robot.saturate(plan[0])
         self.last_plan = self.robot.saturate(plan)
+        command = self.last_plan[0].copy()
         self._has_previous = True
         if finished is None:  # even the prediction failed (non-finite state): hold the plan
             pred_poses = np.full((prob.N + 1, nf, 3), np.nan)
@@ -289,11 +289,10 @@ class FormationMPC:
         if self.settings.warm_start != "best" or not np.all(np.isfinite(p)):
             return guess, "eq13"
         rho = getattr(self.solver, "penalty", 10.0)
-        roll, mg, mr = self.problem.start_fn(guess, p, self._K, rho)
-        roll = np.asarray(roll, dtype=float).reshape(-1)
+        roll, mg, mr = self.problem.numeric("start_fn")(guess, p, self._K, rho)
         if not np.all(np.isfinite(roll)):
             return guess, "eq13"
-        m_guess, m_roll = float(mg), float(mr)
+        m_guess, m_roll = float(mg[0]), float(mr[0])
         if np.isfinite(m_roll) and not (m_guess <= BEST_START_FACTOR * m_roll):
             return roll, "rollout"
         return guess, "eq13"
@@ -325,18 +324,20 @@ class FormationMPC:
         prob, nf = self.problem, self.model.n_followers
         if not np.all(np.isfinite(p)):
             return None
-        node_poses, node_z, J, h, tail, sing, tail_ff = prob.finish_fn(plan.reshape(-1), p, self._K)
-        pred_poses = np.asarray(node_poses).T.reshape(prob.N + 1, nf, 3)
-        pred_err = np.asarray(node_z).T
+        finish = prob.numeric("finish_fn")
+        node_poses, node_z, J, h, tail, sing, tail_ff = finish(plan.reshape(-1), p, self._K)
+        pred_poses = node_poses.T.reshape(prob.N + 1, nf, 3)
+        pred_err = node_z.T
         # Eq. 13: shift the plan by one interval; the terminal law G^-1 K z at the predicted
         # terminal state fills the last one (where G is singular, the last input is held).
-        tail = np.asarray(tail, dtype=float).reshape(nf, 2)
-        if abs(float(sing)) < 1e-6 or not np.all(np.isfinite(tail)):
+        singular = abs(float(sing[0])) < 1e-6
+        tail = tail.reshape(nf, 2)
+        if singular or not np.all(np.isfinite(tail)):
             tail = plan[-1]
-        tail_ff = np.asarray(tail_ff, dtype=float).reshape(nf, 2)
-        if abs(float(sing)) < 1e-6 or not np.all(np.isfinite(tail_ff)):
+        tail_ff = tail_ff.reshape(nf, 2)
+        if singular or not np.all(np.isfinite(tail_ff)):
             tail_ff = plan[-1]
-        nxt = np.concatenate([plan[1:], self.robot.saturate(tail)[None]], axis=0)
+        nxt = np.concatenate([plan[1:], tail[None]], axis=0)
         self._guess = self.robot.saturate(nxt).reshape(-1)
         self.published = self.robot.saturate(np.concatenate([plan[1:], tail_ff[None]], axis=0))
-        return pred_poses, pred_err, float(J), np.asarray(h, dtype=float).reshape(-1)
+        return pred_poses, pred_err, float(J[0]), h

@@ -30,6 +30,7 @@ from numpy.typing import ArrayLike, NDArray
 from formation_mpc.errors import ConfigurationError
 from formation_mpc.formations.base import FormationModel, check_stability_condition
 from formation_mpc.mpc.codegen import CompileInfo, compile_functions
+from formation_mpc.mpc.fastcall import NumericFunction
 from formation_mpc.robot import RobotSpec, arc_step_sym
 
 __all__ = ["MPCProblem", "MPCSettings"]
@@ -209,6 +210,17 @@ class MPCProblem:
         self.compile_info = CompileInfo(False, False, 0.0, "", "compilation not requested")
         if compile:
             self._compile()
+        self._numeric: dict[str, NumericFunction] = {}
+
+    def numeric(self, name: str) -> NumericFunction:
+        """The function attribute ``name`` (e.g. ``"finish_fn"``) for fast numeric calls.
+
+        One :class:`~formation_mpc.mpc.fastcall.NumericFunction` per name and problem, made
+        on first use; its results are fresh arrays, so callers may keep them.
+        """
+        if name not in self._numeric:
+            self._numeric[name] = NumericFunction(getattr(self, name))
+        return self._numeric[name]
 
     # ------------------------------------------------------------ parameters
     def pack(
@@ -468,19 +480,19 @@ class MPCProblem:
     # ------------------------------------------------------------- helpers
     def cost(self, u: ArrayLike, p: ArrayLike) -> float:
         """The cost ``J`` (eq. 9) of a plan."""
-        J, _ = self.merit_parts_fn(np.asarray(u, dtype=float), np.asarray(p, dtype=float))
-        return float(J)
+        J, _ = self.numeric("merit_parts_fn")(u, p)
+        return float(J[0])
 
     def region_values(self, u: ArrayLike, p: ArrayLike) -> NDArray[np.float64]:
         """Terminal-region constraint values of a plan (empty when disabled)."""
-        _, h = self.merit_parts_fn(np.asarray(u, dtype=float), np.asarray(p, dtype=float))
-        return np.asarray(h, dtype=float).reshape(-1)
+        _, h = self.numeric("merit_parts_fn")(u, p)
+        return h.reshape(-1)
 
     def predict(
         self, u: ArrayLike, p: ArrayLike
     ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """Predicted follower poses ``(N + 1, n_followers, 3)`` and errors ``(N + 1, nz)``."""
-        P, Z = self.predict_fn(np.asarray(u, dtype=float), np.asarray(p, dtype=float))
+        P, Z = self.numeric("predict_fn")(u, p)
         nf = self.model.n_followers
-        poses = np.asarray(P).T.reshape(self.N + 1, nf, 3)
-        return poses, np.asarray(Z).T
+        poses = P.T.reshape(self.N + 1, nf, 3)
+        return poses, Z.T

@@ -3,8 +3,10 @@
 :class:`GaussNewtonSQP` is the default. The cost is a sum of squares, so the Gauss-Newton
 matrix ``2 J_r' J_r`` is a positive semi-definite Hessian approximation that needs no second
 derivatives; a small Levenberg-Marquardt term makes it definite, since the paper's cost has no
-input weight and is singular in ``u``. Each iteration solves one QP (qpOASES through CasADi)
-with the input box and the linearised terminal region. The region enters the QP in elastic
+input weight and is singular in ``u``. Each iteration solves one dense QP (DAQP through
+CasADi; qpOASES retries a QP DAQP cannot solve) with the input box and the linearised
+terminal region. Measured on these problems, DAQP solves the QP in half (l-psi) to a third
+(l-l) of qpOASES's time, to the same solution. The region enters the QP in elastic
 form (slacks with an exact l1 penalty), so a QP whose linearisation admits no feasible point,
 as at the paper's zero first guess, still yields a step; an l1 merit function with
 backtracking then globalises the step. Unlike an interior-point method, active-set SQP can
@@ -29,6 +31,7 @@ import casadi as ca
 import numpy as np
 from numpy.typing import NDArray
 
+from formation_mpc.mpc.fastcall import NumericFunction
 from formation_mpc.mpc.problem import MPCProblem
 
 __all__ = ["GaussNewtonSQP", "IpoptSolver", "SolveResult", "make_solver"]
@@ -88,10 +91,14 @@ class GaussNewtonSQP:
         regularization: Levenberg-Marquardt term added to the Gauss-Newton Hessian.
         penalty: l1 penalty on terminal-region violation (merit and QP slacks).
         tol: Step size (inf-norm) below which the iteration stops as converged.
-        qp_solver: CasADi QP plugin of the iterations (qpOASES by default).
+        qp_solver: CasADi QP plugin of the iterations (DAQP by default).
         backup_qp_solver: Plugin that retries an iteration whose QP the first one could not
-            solve (qpOASES can fail to factorise a degenerate working set; DAQP then
-            solves the same QP). The step lengths tried are ``problem.alphas``.
+            solve (an active-set solver can fail on a degenerate working set, as qpOASES
+            was seen to under noise; the other then solves the same QP).
+
+    Each iteration is one CasADi function (QP data, QP, line search and update) evaluated on
+    NumPy buffers. The line search tries the full step first and evaluates the step lengths
+    ``problem.alphas`` in one batch only when it fails.
     """
 
     name = "sqp"
@@ -102,8 +109,8 @@ class GaussNewtonSQP:
         regularization: float = 1e-6,
         penalty: float = 10.0,
         tol: float = 1e-8,
-        qp_solver: str = "qpoases",
-        backup_qp_solver: str | None = "daqp",
+        qp_solver: str = "daqp",
+        backup_qp_solver: str | None = "qpoases",
     ) -> None:
         self.problem = problem
         self.reg = regularization
@@ -111,11 +118,14 @@ class GaussNewtonSQP:
         self.tol = tol
         self._n = problem.n_u
         self._nh = problem.n_h
-        self._iteration = self._build_iteration(self._make_qp(qp_solver))
-        self._backup = (
-            self._build_iteration(self._make_qp(backup_qp_solver)) if backup_qp_solver else None
-        )
-        self._silence_next_call = True
+        with _quiet_stdout():  # qpOASES prints a licence banner when its memory is set up
+            self._iteration = NumericFunction(self._build_iteration(self._make_qp(qp_solver)))
+            self._backup = (
+                NumericFunction(self._build_iteration(self._make_qp(backup_qp_solver)))
+                if backup_qp_solver
+                else None
+            )
+        self._called: set[str] = set()
         self._iteration_estimate = 0.0
         #: How many iterations the backup QP solver has had to redo.
         self.backup_calls = 0
@@ -127,6 +137,10 @@ class GaussNewtonSQP:
         opts: dict = {"error_on_fail": False}
         if plugin == "qpoases":
             opts.update(printLevel="none", sparse=False)
+        elif plugin == "daqp":
+            # DAQP's default primal tolerance (1e-6) would show up in the terminal-region
+            # values of a converged plan; the QPs here are small enough for a tight one.
+            opts.update(daqp={"primal_tol": 1e-10})
         elif plugin == "qrqp":
             opts.update(print_iter=False, print_header=False, print_info=False)
         with _quiet_stdout():  # qpOASES prints a licence banner when it is first loaded
@@ -150,38 +164,56 @@ class GaussNewtonSQP:
         # Armijo test on the l1 merit; its directional derivative along the step is
         # g'du - rho * violation (Nocedal & Wright, eq. 18.29).
         slope = ca.fmin(ca.dot(g[:n], du) - self.penalty * viol, 0)
-        phis, Js, viols = prob.linesearch_fn(u, du, p, self.penalty)
-        alpha, J_new, v_new = ca.MX(0), J, viol
+        # The full step is tried alone first; only when it fails the Armijo test are all the
+        # step lengths evaluated (one batched call, in a branch that is otherwise skipped).
+        J_full, h_full = prob.merit_parts_fn(ca.fmin(ca.fmax(u + du, prob.lbu), prob.ubu), p)
+        v_full = ca.sum1(ca.fmax(h_full, 0)) if nh else ca.MX(0)
+        full_ok = J_full + self.penalty * v_full <= phi + 1e-4 * slope
+        args_ls = [u, du, p, phi, slope, J, viol, J_full, v_full]
+        syms = [ca.MX.sym(f"a{i}", a.sparsity()) for i, a in enumerate(args_ls)]
+        accept = ca.Function("fmpc_ls_full", syms, [1.0, syms[7], syms[8]])
+        su, sdu, sp, sphi, sslope, sJ, sv = syms[:7]
+        phis, Js, viols = prob.linesearch_fn(su, sdu, sp, self.penalty)
+        alpha, J_new, v_new = ca.MX(0), sJ, sv
         for k in reversed(range(len(prob.alphas))):
             a_k = prob.alphas[k]
-            ok = phis[k] <= phi + 1e-4 * a_k * slope
+            ok = phis[k] <= sphi + 1e-4 * a_k * sslope
             alpha = ca.if_else(ok, a_k, alpha)
             J_new = ca.if_else(ok, Js[k], J_new)
             v_new = ca.if_else(ok, viols[k], v_new)
+        backtrack = ca.Function("fmpc_ls_backtrack", syms, [alpha, J_new, v_new])
+        line_search = ca.Function.if_else("fmpc_ls", accept, backtrack)
+        alpha, J_new, v_new = line_search(full_ok, *args_ls)
         u_new = ca.fmin(ca.fmax(u + alpha * du, prob.lbu), prob.ubu)
         return ca.Function(
-            "fmpc_sqp_iteration",
+            f"fmpc_sqp_iteration_{qp.name()}",
             [u, p],
             [u_new, alpha, ca.mmax(ca.fabs(du)), J_new, v_new],
             ["u", "p"],
             ["u_next", "alpha", "step_inf", "J", "viol"],
         )
 
-    def _iterate(self, u: ca.DM, p: ca.DM) -> tuple[ca.DM, ...]:
+    def _iterate(
+        self, u: NDArray[np.float64], p: NDArray[np.float64]
+    ) -> list[NDArray[np.float64]]:
         """One iteration with the main QP solver, retried with the backup on failure."""
         try:
-            if self._silence_next_call:  # qpOASES prints a banner when its memory is set up
-                with _quiet_stdout():
-                    out = self._iteration(u, p)
-                self._silence_next_call = False
-            else:
-                out = self._iteration(u, p)
+            out = self._call(self._iteration, u, p)
         except RuntimeError:
             if self._backup is None:
                 raise
             self.backup_calls += 1
-            out = self._backup(u, p)
+            out = self._call(self._backup, u, p)
         return out
+
+    def _call(
+        self, f: NumericFunction, u: NDArray[np.float64], p: NDArray[np.float64]
+    ) -> list[NDArray[np.float64]]:
+        if f.name in self._called:
+            return f(u, p)
+        self._called.add(f.name)
+        with _quiet_stdout():  # qpOASES prints a licence banner on its first solve
+            return f(u, p)
 
     def solve(
         self,
@@ -193,8 +225,8 @@ class GaussNewtonSQP:
         """Improve the plan ``u0`` for parameters ``p`` in at most ``max_iterations`` QPs."""
         t0 = time.perf_counter()
         prob = self.problem
-        u = ca.DM(np.clip(np.asarray(u0, dtype=float), prob.lbu, prob.ubu))
-        pd = ca.DM(p)
+        u = np.clip(np.asarray(u0, dtype=float).reshape(-1), prob.lbu, prob.ubu)
+        pd = np.asarray(p, dtype=float).reshape(-1)
         history: list[float] = []
         status = "max_iterations"
         it = 0
@@ -215,7 +247,7 @@ class GaussNewtonSQP:
                 0.8 * self._iteration_estimate, time.perf_counter() - t_it
             )
             it += 1
-            a, s = float(alpha), float(step_inf)
+            a, s = float(alpha[0]), float(step_inf[0])
             if not np.isfinite(s):
                 status = "qp_non_finite"
                 break
@@ -223,13 +255,13 @@ class GaussNewtonSQP:
                 status = "converged" if s < 1e-6 else "line_search_stalled"
                 break
             u = u_next
-            history.append(float(J) + self.penalty * float(viol))
+            history.append(float(J[0]) + self.penalty * float(viol[0]))
             if a * s < self.tol:
                 status = "converged"
                 break
-        u_arr = np.asarray(u, dtype=float).reshape(-1)
-        Jf, hf = prob.merit_parts_fn(u, pd)
-        J_out, h = float(Jf), np.asarray(hf, dtype=float).reshape(-1)
+        u_arr = u
+        Jf, h = prob.numeric("merit_parts_fn")(u, pd)
+        J_out = float(Jf[0])
         # A failed QP after accepted iterations still leaves an improved, usable plan.
         failed = status.startswith("qp_") and not history
         ok = bool(np.all(np.isfinite(u_arr)) and np.isfinite(J_out)) and not failed

@@ -1,0 +1,60 @@
+"""NumericFunction gives what a plain CasADi call gives, and fails loudly."""
+
+import casadi as ca
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from hypothesis.extra.numpy import arrays
+
+from formation_mpc.leaders.base import _unwrap
+from formation_mpc.mpc.fastcall import NumericFunction
+
+
+def _example() -> ca.Function:
+    x = ca.SX.sym("x", 3)
+    M = ca.SX.sym("M", 2, 3)
+    sparse = ca.SX(ca.Sparsity.triplet(3, 1, [0, 2], [0, 0]), ca.vertcat(x[0], x[2]))
+    # A matrix, a scalar, a structurally sparse vector and an empty output.
+    return ca.Function("ex", [x, M], [ca.diag(x[:2]) @ M, ca.sumsqr(x), sparse, ca.SX(0, 1)])
+
+
+def test_numeric_function_matches_a_plain_call():
+    f = _example()
+    nf = NumericFunction(f)
+    rng = np.random.default_rng(0)
+    for _ in range(5):
+        x, M = rng.normal(size=3), rng.normal(size=(2, 3))
+        got = nf(x, M)
+        want = [np.asarray(ca.densify(o), dtype=float) for o in f(x, M)]
+        assert len(got) == len(want)
+        for g, w in zip(got, want, strict=True):
+            # Same arithmetic, so the results are identical, not just close.
+            np.testing.assert_array_equal(g, w.reshape(g.shape))
+    # Results are fresh arrays: the next call does not overwrite them.
+    first = nf(np.ones(3), np.ones((2, 3)))[1].copy()
+    kept = nf(np.ones(3), np.ones((2, 3)))[1]
+    nf(np.zeros(3), np.zeros((2, 3)))
+    np.testing.assert_array_equal(kept, first)
+
+
+def test_numeric_function_reports_failure_and_wrong_arity():
+    qp = ca.conic(
+        "q",
+        "qpoases",
+        {"h": ca.Sparsity.dense(1, 1), "a": ca.Sparsity.dense(1, 1)},
+        {"printLevel": "none", "error_on_fail": True},
+    )
+    h = ca.MX.sym("h")
+    x = qp(h=h, g=1, a=1, lba=2, uba=-2, lbx=-1, ubx=1)["x"]  # lba > uba: ill-posed
+    nf = NumericFunction(ca.Function("bad", [h], [x]))
+    with pytest.raises(RuntimeError):
+        nf(1.0)
+    with pytest.raises(TypeError, match="expected 1 arguments, got 2"):
+        nf(1.0, 2.0)
+
+
+@settings(max_examples=200, deadline=None)
+@given(arrays(np.float64, st.integers(0, 30), elements=st.floats(-50, 50)))
+def test_unwrap_equals_numpy(angles):
+    np.testing.assert_allclose(_unwrap(angles), np.unwrap(angles), rtol=0, atol=1e-12)
