@@ -61,9 +61,14 @@ def main() -> None:
             ctrl = Timed(build_team_controller(sc))
             build_s = time.perf_counter() - t0
             res = simulate_team(
-                graph=sc.team_graph(), robot=sc.robot_spec(), leader=sc.build_leader(),
-                initial_poses=sc.initial_poses, duration=args.steps * sc.mpc.step,
-                step=sc.mpc.step, controller=ctrl, safety_radius=sc.safety_radius,
+                graph=sc.team_graph(),
+                robot=sc.robot_spec(),
+                leader=sc.build_leader(),
+                initial_poses=sc.initial_poses,
+                duration=args.steps * sc.mpc.step,
+                step=sc.mpc.step,
+                controller=ctrl,
+                safety_radius=sc.safety_radius,
             )
             st = step_stats(ctrl.times)
             st["build_s"] = build_s
@@ -93,9 +98,17 @@ def main() -> None:
     lines.append(f"Log-log slope of step time against followers: {slope:.2f} (1 = linear).")
     table = "\n".join(lines)
     print(table)
-    write_json(args.out, {"machine": machine_info(), "steps": args.steps,
-                          "repeats": args.repeats, "rows": rows, "slope": slope,
-                          "table": table})
+    write_json(
+        args.out,
+        {
+            "machine": machine_info(),
+            "steps": args.steps,
+            "repeats": args.repeats,
+            "rows": rows,
+            "slope": slope,
+            "table": table,
+        },
+    )
 
 
 if __name__ == "__main__":

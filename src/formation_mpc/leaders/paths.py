@@ -93,8 +93,8 @@ def _times(t: ArrayLike) -> NDArray[np.float64]:
 
 
 def _stack(x: NDArray[np.float64], y: NDArray[np.float64]) -> NDArray[np.float64]:
-    x, y = np.broadcast_arrays(x, y)
-    out = np.empty((x.shape[0], 2))
+    """Columns ``x`` and ``y`` side by side (both 1-D arrays of the same length)."""
+    out = np.empty((len(x), 2))
     out[:, 0] = x
     out[:, 1] = y
     return out

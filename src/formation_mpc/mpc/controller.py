@@ -324,20 +324,11 @@ class FormationMPC:
         prob, nf = self.problem, self.model.n_followers
         if not np.all(np.isfinite(p)):
             return None
-        finish = prob.numeric("finish_fn")
-        node_poses, node_z, J, h, tail, sing, tail_ff = finish(plan.reshape(-1), p, self._K)
+        node_poses, node_z, J, h, nxt, published = prob.numeric("finish_fn")(
+            plan.reshape(-1), p, self._K
+        )
+        self._guess = nxt
+        self.published = published.reshape(prob.N, nf, 2)
         pred_poses = node_poses.T.reshape(prob.N + 1, nf, 3)
         pred_err = node_z.T
-        # Eq. 13: shift the plan by one interval; the terminal law G^-1 K z at the predicted
-        # terminal state fills the last one (where G is singular, the last input is held).
-        singular = abs(float(sing[0])) < 1e-6
-        tail = tail.reshape(nf, 2)
-        if singular or not np.all(np.isfinite(tail)):
-            tail = plan[-1]
-        tail_ff = tail_ff.reshape(nf, 2)
-        if singular or not np.all(np.isfinite(tail_ff)):
-            tail_ff = plan[-1]
-        nxt = np.concatenate([plan[1:], tail[None]], axis=0)
-        self._guess = self.robot.saturate(nxt).reshape(-1)
-        self.published = self.robot.saturate(np.concatenate([plan[1:], tail_ff[None]], axis=0))
         return pred_poses, pred_err, float(J[0]), h

@@ -36,6 +36,15 @@ from formation_mpc.robot import RobotSpec, arc_step_sym
 __all__ = ["MPCProblem", "MPCSettings"]
 
 
+def _all_finite(x: ca.SX) -> ca.SX:
+    """1 when every entry of ``x`` is finite, else 0 (NaN fails every comparison)."""
+    finite = ca.fabs(x) < ca.inf
+    out = finite[0]
+    for k in range(1, x.numel()):
+        out = ca.logic_and(out, finite[k])
+    return out
+
+
 @dataclass(frozen=True)
 class MPCSettings:
     """Settings of the paper's MPC (section 5 values as defaults).
@@ -168,8 +177,9 @@ class MPCProblem:
         linearize_fn: ``(u, p) -> (r, dr/du, h, dh/du)``.
         merit_parts_fn: ``(u, p) -> (J, h)``.
         predict_fn: ``(u, p) -> (poses at nodes (3nf x N+1), z at nodes (nz x N+1))``.
-        finish_fn: ``(u, p, K) -> (node poses, node errors, J, h, G^-1 K z_N, singularity,
-            G^-1 (F u_ref + K z_N))``.
+        finish_fn: ``(u, p, K) -> (node poses, node errors, J, h, next guess, published)``:
+            after a solve, the prediction of the plan applied and the plans of eq. 13 built
+            from it (see :class:`~formation_mpc.mpc.controller.FormationMPC`).
         qp_fn: ``(u, p, reg, rho) -> (H, g, A, ubA, J, h)``: the Gauss-Newton QP of one SQP
             iteration in the variables ``[du, s]`` (step and terminal-region slacks).
         linesearch_fn: ``(u, du, p, rho) -> (phi, J, viol)`` for the trial points
@@ -402,10 +412,33 @@ class MPCProblem:
         self.start_fn = ca.Function(
             "fmpc_start", [guess_sym, p, gains, rho], [roll_v, merit(guess_sym), merit(roll_v)]
         )
+        # Eq. 13: the plan shifted by one interval, the terminal law filling the last one;
+        # where G is singular or the law is not finite, the last input is held. The
+        # published plan is the same with the feed-forward law (for robots that follow).
+        # Both are saturated, non-finite entries becoming 0 as in RobotSpec.saturate.
+        lo, hi = np.tile(self.robot.lower, nf), np.tile(self.robot.upper, nf)
+        last = u[(N - 1) * nu :]
+        regular = ca.fabs(sing) >= 1e-6
+
+        def filled(law: ca.SX) -> ca.SX:
+            use = ca.logic_and(regular, _all_finite(law))
+            return ca.vertcat(u[nu:], ca.if_else(use, law, last))
+
+        def saturated(x: ca.SX) -> ca.SX:
+            lb, ub = np.tile(lo, x.shape[0] // nu), np.tile(hi, x.shape[0] // nu)
+            return ca.if_else(ca.fabs(x) < ca.inf, ca.fmin(ca.fmax(x, lb), ub), 0)
+
         self.finish_fn = ca.Function(
             "fmpc_finish",
             [u, p, gains],
-            [ca.horzcat(*node_poses), ca.horzcat(*node_z), J, h, tail, sing, tail_ff],
+            [
+                ca.horzcat(*node_poses),
+                ca.horzcat(*node_z),
+                J,
+                h,
+                saturated(filled(tail)),
+                saturated(filled(tail_ff)),
+            ],
         )
         self.nlp = {"x": u, "p": p, "f": J, "g": h}
 

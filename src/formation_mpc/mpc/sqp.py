@@ -193,9 +193,7 @@ class GaussNewtonSQP:
             ["u_next", "alpha", "step_inf", "J", "viol"],
         )
 
-    def _iterate(
-        self, u: NDArray[np.float64], p: NDArray[np.float64]
-    ) -> list[NDArray[np.float64]]:
+    def _iterate(self, u: NDArray[np.float64], p: NDArray[np.float64]) -> list[NDArray[np.float64]]:
         """One iteration with the main QP solver, retried with the backup on failure."""
         try:
             out = self._call(self._iteration, u, p)
