@@ -238,3 +238,52 @@ def test_best_warm_start_escapes_the_trap_of_the_eq13_plan():
         tails[ws] = np.abs(res.errors[res.times > 30.0]).max()
     assert tails["paper"] > 1e-3  # the trap is real (documented in README)
     assert tails["best"] < 1e-6
+
+
+class _ByParts:
+    """The built-in solver without its fused step: the controller then solves by parts."""
+
+    def __init__(self, inner):
+        self.inner, self.penalty, self.calls = inner, inner.penalty, 0
+
+    def solve(self, *args, **kwargs):
+        self.calls += 1
+        return self.inner.solve(*args, **kwargs)
+
+
+@pytest.mark.parametrize("name", ["paper-fig2", "paper-fig7", "paper-fig9"])
+def test_fused_step_equals_the_step_by_parts(name):
+    from formation_mpc.sim import simulate
+
+    sc = load_scenario(name)
+    fused = build_controller(sc, "mpc")
+    parts = build_controller(sc, "mpc")
+    parts.solver = _ByParts(parts.solver)
+    counted = _ByParts(fused.solver)
+    fused.solver.solve = counted.solve  # counts any fall-back to solving by parts
+    a, b = simulate(sc, fused, duration=20.0), simulate(sc, parts, duration=20.0)
+    assert counted.calls == 0 and parts.solver.calls == 100
+    # The same compiled functions make the same decisions on the same numbers: equal, not
+    # merely close.
+    np.testing.assert_array_equal(a.follower_poses, b.follower_poses)
+    for key in ("status", "iterations", "cost", "fallback"):
+        assert list(a.diagnostics[key]) == list(b.diagnostics[key]), key
+
+
+def test_fused_step_falls_back_to_parts_when_a_qp_solver_raises():
+    sc = load_scenario("paper-fig2")
+    ctrl = build_controller(sc, "mpc")
+    ref = build_controller(sc, "mpc")
+    ref.solver = _ByParts(ref.solver)
+
+    def raising(*args, **kwargs):
+        raise RuntimeError("QP solver failed")
+
+    ctrl.solver.solve_step = raising
+    leader = sc.build_leader()
+    poses = np.asarray(sc.initial_poses, dtype=float)
+    for k in range(3):
+        u, info = ctrl.step(0.2 * k, poses, leader)
+        u_ref, info_ref = ref.step(0.2 * k, poses, leader)
+        np.testing.assert_array_equal(u, u_ref)
+        assert info.status == info_ref.status and info.fallback == ""

@@ -19,6 +19,12 @@ after ``max_solve_time``, or returns a plan that leaves the terminal region (by 
 first usable of: the constructed plan of eq. 13 from the previous step, the saturated
 terminal controller at the current state, and a stop (``v = 0, w = 0``).
 ``StepInfo.fallback`` says which.
+
+With the built-in SQP solver and no ``max_solve_time``, the choice of first guess, the
+iterations and the prediction of the result run as one CasADi call
+(:meth:`~formation_mpc.mpc.sqp.GaussNewtonSQP.step_function`), which makes the same
+decisions on the same numbers as the calls one by one (tested to be bit-identical); the
+checks above and the fallbacks then run in Python as described.
 """
 
 from __future__ import annotations
@@ -225,11 +231,18 @@ class FormationMPC:
             obstacles=obstacles,
             last_command=self.last_plan[0],
         )
-        guess, start = self._first_guess(p)
-        fault, status, res = "", "", None
-        if not np.all(np.isfinite(p)):
+        fault, status = "", ""
+        res: SolveResult | None = None
+        finish_out: list[NDArray[np.float64]] | None = None
+        fused = self._solve_fused(p)
+        if fused is not None:
+            guess, start, res, finish_out = fused
+            status = res.status
+        elif not np.all(np.isfinite(p)):
+            guess, start = self._guess, "eq13"
             fault, status = "non_finite_input", "non-finite measurement or leader state"
         else:
+            guess, start = self._first_guess(p)
             try:
                 res = self.solver.solve(
                     guess, p, self.settings.max_iterations, self.settings.max_solve_time
@@ -258,7 +271,11 @@ class FormationMPC:
                 plan = res.u.reshape(prob.N, nf, 2)
         if plan is None:
             plan, fallback = self._fallback_plan(guess, track, poses)
-        finished = self._finish(plan, p)
+            finished = self._finish(plan, p)
+        elif finish_out is not None:  # the fused step already finished the optimised plan
+            finished = self._store_finish(finish_out)
+        else:
+            finished = self._finish(plan, p)
         self.last_plan = self.robot.saturate(plan)
         command = self.last_plan[0].copy()
         self._has_previous = True
@@ -282,6 +299,34 @@ class FormationMPC:
             extra={"warm_start": start},
         )
         return command, info
+
+    def _solve_fused(
+        self, p: NDArray[np.float64]
+    ) -> tuple[NDArray[np.float64], str, SolveResult, list[NDArray[np.float64]]] | None:
+        """First guess, solve and finish in one call, when the solver offers it.
+
+        Used with the built-in SQP solver and no ``max_solve_time`` (the budget is checked
+        between iterations, so that path runs them one by one). Returns ``None`` when it
+        does not apply or a QP solver raised: the step is then taken by parts, which
+        retries with the backup QP solver and reports any fault.
+        """
+        solve_step = getattr(self.solver, "solve_step", None)
+        if solve_step is None or self.settings.max_solve_time is not None:
+            return None
+        if not np.all(np.isfinite(p)):
+            return None
+        try:
+            rolled, guess, res, finish_out = solve_step(
+                self._guess,
+                p,
+                self._K,
+                self.settings.max_iterations,
+                self.settings.warm_start == "best",
+                BEST_START_FACTOR,
+            )
+        except RuntimeError:
+            return None
+        return guess, "rollout" if rolled else "eq13", res, finish_out
 
     def _first_guess(self, p: NDArray[np.float64]) -> tuple[NDArray[np.float64], str]:
         """The plan the solver starts from: eq. 13's, or the feed-forward roll-out if better."""
@@ -321,12 +366,17 @@ class FormationMPC:
         self, plan: NDArray[np.float64], p: NDArray[np.float64]
     ) -> tuple[NDArray[np.float64], NDArray[np.float64], float, NDArray[np.float64]] | None:
         """Predict the applied plan and store the next guess (eq. 13)."""
-        prob, nf = self.problem, self.model.n_followers
+        prob = self.problem
         if not np.all(np.isfinite(p)):
             return None
-        node_poses, node_z, J, h, nxt, published = prob.numeric("finish_fn")(
-            plan.reshape(-1), p, self._K
-        )
+        return self._store_finish(prob.numeric("finish_fn")(plan.reshape(-1), p, self._K))
+
+    def _store_finish(
+        self, outputs: list[NDArray[np.float64]]
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64], float, NDArray[np.float64]]:
+        """Keep the next guess and the published plan of ``finish_fn``'s outputs."""
+        prob, nf = self.problem, self.model.n_followers
+        node_poses, node_z, J, h, nxt, published = outputs
         self._guess = nxt
         self.published = published.reshape(prob.N, nf, 2)
         pred_poses = node_poses.T.reshape(prob.N + 1, nf, 3)

@@ -34,7 +34,10 @@ from numpy.typing import NDArray
 from formation_mpc.mpc.fastcall import NumericFunction
 from formation_mpc.mpc.problem import MPCProblem
 
-__all__ = ["GaussNewtonSQP", "IpoptSolver", "SolveResult", "make_solver"]
+__all__ = ["STEP_STATUSES", "GaussNewtonSQP", "IpoptSolver", "SolveResult", "make_solver"]
+
+#: Solver statuses by the index :meth:`GaussNewtonSQP.step_function` returns.
+STEP_STATUSES = ("max_iterations", "converged", "line_search_stalled", "qp_non_finite")
 
 
 @dataclass
@@ -126,6 +129,7 @@ class GaussNewtonSQP:
                 else None
             )
         self._called: set[str] = set()
+        self._step_functions: dict[int, NumericFunction] = {}
         self._iteration_estimate = 0.0
         #: How many iterations the backup QP solver has had to redo.
         self.backup_calls = 0
@@ -212,6 +216,119 @@ class GaussNewtonSQP:
         self._called.add(f.name)
         with _quiet_stdout():  # qpOASES prints a licence banner on its first solve
             return f(u, p)
+
+    def step_function(self, max_iterations: int) -> NumericFunction:
+        """A whole control step's numerics as one function (made once per iteration cap).
+
+        ``(guess, p, K, best, factor) -> (rolled, first guess, u, iterations, status, J, h,
+        history, node poses, node errors, J applied, h applied, next guess, published)``: the choice
+        of first guess (the roll-out when ``best`` is 1 and its merit is ``factor`` times
+        lower, as :meth:`FormationMPC._first_guess`), then :meth:`solve` with the main QP
+        solver only (no time budget), then the problem's ``finish_fn`` on the result.
+        ``rolled`` is 1 for the roll-out, ``status`` an index into :data:`STEP_STATUSES`,
+        ``history`` the merit after each accepted iteration (NaN after the last). It makes
+        the same decisions on the same numbers as those methods; an iteration whose QP
+        solver raises makes the whole call raise (the caller then takes the step by parts,
+        with the backup solver).
+        """
+        if max_iterations in self._step_functions:
+            return self._step_functions[max_iterations]
+        prob = self.problem
+        n = prob.n_u
+        iteration = self._iteration.function
+        guess = ca.MX.sym("guess", n)
+        p = ca.MX.sym("p", prob.n_p)
+        gains = ca.MX.sym("K", prob.model.nz)
+        best = ca.MX.sym("best")
+        factor = ca.MX.sym("factor")
+        roll, m_guess, m_roll = prob.start_fn(guess, p, gains, self.penalty)
+        finite_roll = ca.logic_and(ca.sum1(ca.fabs(roll) < ca.inf) == n, ca.fabs(m_roll) < ca.inf)
+        use_roll = ca.logic_and(
+            ca.logic_and(best, finite_roll), ca.logic_not(m_guess <= factor * m_roll)
+        )
+        start = ca.if_else(use_roll, roll, guess)
+
+        # One iteration on the state [u, done, iterations, status], as solve() does it.
+        st = ca.MX.sym("state", n + 3)
+        ps = ca.MX.sym("p", prob.n_p)
+        u, it = st[:n], st[n + 1]
+        u_next, a, step, J, viol = iteration(u, ps)
+        bad = ca.logic_not(ca.fabs(step) < ca.inf)
+        zero = a == 0
+        small = a * step < self.tol
+        stop = ca.logic_or(bad, zero)
+        status = ca.if_else(
+            bad, 3, ca.if_else(zero, ca.if_else(step < 1e-6, 1, 2), ca.if_else(small, 1, 0))
+        )
+        run = ca.Function(
+            "fmpc_step_iterate",
+            [st, ps],
+            [
+                ca.vertcat(ca.if_else(stop, u, u_next), ca.logic_or(stop, small), it + 1, status),
+                ca.if_else(stop, np.nan, J + self.penalty * viol),
+            ],
+        )
+        skip = ca.Function("fmpc_step_skip", [st, ps], [st, ca.MX(np.nan)])
+        maybe = ca.Function.if_else("fmpc_step_maybe", skip, run)
+        state = ca.vertcat(ca.fmin(ca.fmax(start, prob.lbu), prob.ubu), 0, 0, 0)
+        history = []
+        for _ in range(max_iterations):
+            state, merit = maybe(state[n], state, p)
+            history.append(merit)
+        u_out = state[:n]
+        J_out, h_out = prob.merit_parts_fn(u_out, p)
+        finish = prob.finish_fn(u_out, p, gains)
+        f = ca.Function(
+            f"fmpc_step_{max_iterations}",
+            [guess, p, gains, best, factor],
+            [
+                use_roll,
+                start,
+                u_out,
+                state[n + 1],
+                state[n + 2],
+                J_out,
+                h_out,
+                ca.vertcat(*history) if history else ca.MX(0, 1),
+                *finish,
+            ],
+        )
+        self._step_functions[max_iterations] = NumericFunction(f)
+        return self._step_functions[max_iterations]
+
+    def solve_step(
+        self,
+        guess: NDArray[np.float64],
+        p: NDArray[np.float64],
+        gains: NDArray[np.float64],
+        max_iterations: int,
+        best: bool,
+        factor: float,
+    ) -> tuple[bool, NDArray[np.float64], SolveResult, list[NDArray[np.float64]]]:
+        """:meth:`step_function` evaluated: (roll-out chosen, first guess, result, finish).
+
+        Raises:
+            RuntimeError: A QP solver raised; nothing was decided.
+        """
+        t0 = time.perf_counter()
+        out = self.step_function(max_iterations)(guess, p, gains, float(best), factor)
+        use_roll, start, u, it, code, J, h, history = out[:8]
+        status = STEP_STATUSES[int(code[0])]
+        hist = [float(v) for v in history if np.isfinite(v)]
+        J_out = float(J[0])
+        failed = status.startswith("qp_") and not hist
+        ok = bool(np.all(np.isfinite(u)) and np.isfinite(J_out)) and not failed
+        res = SolveResult(
+            u=u,
+            cost=J_out,
+            h=h,
+            iterations=int(it[0]),
+            status=status,
+            success=ok,
+            solve_time=time.perf_counter() - t0,
+            history=hist,
+        )
+        return bool(use_roll[0]), start, res, out[8:]
 
     def solve(
         self,
