@@ -40,10 +40,15 @@ class LeaderState:
 
 
 def _unwrap(angles: NDArray[np.float64]) -> NDArray[np.float64]:
-    """``numpy.unwrap`` of a 1-D array of angles (period ``2 pi``), with less overhead."""
+    """``numpy.unwrap`` of a 1-D array of angles (period ``2 pi``), with less overhead.
+
+    Returns ``angles`` itself when no jump reaches ``pi`` (the usual case over a horizon).
+    """
     if angles.shape[0] < 2:
         return angles
-    jumps = np.diff(angles)
+    jumps = angles[1:] - angles[:-1]
+    if np.abs(jumps).max() < np.pi:  # nothing to unwrap (numpy would add zeros)
+        return angles
     wrapped = np.mod(jumps + np.pi, 2.0 * np.pi) - np.pi
     wrapped[(wrapped == -np.pi) & (jumps > 0)] = np.pi
     correction = wrapped - jumps
@@ -89,7 +94,7 @@ class Leader(ABC):
         inputs = np.empty((t.shape[0], 2))
         np.sqrt(speed2, out=inputs[:, 0])
         moving = speed2 > 0
-        if moving.all():
+        if speed2.min() > 0:
             inputs[:, 1] = (dx * ddp[:, 1] - dy * ddp[:, 0]) / speed2
         else:
             with np.errstate(divide="ignore", invalid="ignore"):
