@@ -57,18 +57,29 @@ def test_team_paper_fig2_is_the_paper_run(runs):
     assert np.array_equal(team.follower_poses, paper.follower_poses)
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason=(
-        "known failure: in a 20-robot l-psi chain the lemniscate's changing curvature "
-        "excites errors that grow down the chain (measured 0.34 m / 1.6 rad over the last 10 s, "
-        "from the 7th robot on; the column settles on lines and on 4 m and 1 m circles); "
-        "see README"
-    ),
-)
 def test_column_of_twenty_behind_a_lemniscate_settles(runs):
     sc = load_scenario("team-column-20")
     res = run(runs, "team-column-20")
     l_err, psi_err = last_errors(res)
     assert l_err < L_TOL and psi_err < PSI_TOL
     assert min(res.diagnostics["min_separation"]) >= sc.safety_radius
+
+
+def _psi_rms_per_link(res, t0=15.0, t1=35.0):
+    win = (res.times >= t0) & (res.times < t1)
+    psi = np.abs(res.errors[win][:, 1::2])  # l-psi links: states (l, psi) per follower
+    return np.sqrt((psi**2).mean(axis=0))
+
+
+def test_heading_wobble_grows_down_a_column_when_d_is_below_the_spacing(runs):
+    # The mechanism behind the column's choice of d = l (see its scenario file): with the
+    # hand point at d = 0.1 and spacing 0.5, the wobble grows down the chain (measured: 60
+    # times from robot 2 to robot 6, RMS over 15-35 s); with d = 0.5 it does not (0.7
+    # times). Factors 10 and 2 leave wide margins on both.
+    sc = load_scenario("team-column-20")
+    small_d = sc.replace(**{"robot.d": 0.1, "pattern.n": 7, "duration": 35.0})
+    res = simulate(small_d)
+    rms = _psi_rms_per_link(res)
+    assert rms[5] > 10 * rms[1]
+    rms_ok = _psi_rms_per_link(run(runs, "team-column-20"))
+    assert rms_ok[5] < 2 * rms_ok[1]

@@ -109,7 +109,9 @@ def test_team_scenario_loads_and_round_trips(name: str) -> None:
     np.testing.assert_array_equal(again.initial_poses, poses)
     assert (s.mpc.P, s.mpc.S, s.mpc.K) == ((0.5, 0.5), (1.0, 1.0), (0.8, 0.8))
     assert (s.mpc.horizon, s.mpc.step, s.mpc.max_iterations) == (2.0, 0.2, 5)
-    assert s.robot_spec().d == 0.1 and s.robot.v_max == 0.8
+    # the column's hand point sits as far ahead as its spacing (see the scenario file)
+    assert s.robot_spec().d == (0.5 if name == "team-column-20" else 0.1)
+    assert s.robot.v_max == 0.8
     assert s.avoidance_weight == DEFAULT_AVOIDANCE_WEIGHT
     with pytest.raises(ValueError, match="one formation model per link"):
         s.formation_model()

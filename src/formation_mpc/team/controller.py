@@ -133,8 +133,9 @@ class TeamMPC:
                     model, robot, settings, compile=compile, avoidance=avoidance
                 )
             prob = shared[lk.kind]
-            # Each follower has a solver of its own: qpOASES keeps state between calls, so a
-            # shared one would make a robot's result depend on who solved before it.
+            # Each follower has a solver of its own: a QP solver may keep state between
+            # calls (qpOASES, the backup, does), so a shared one would make a robot's
+            # result depend on who solved before it.
             self.controllers[lk.follower] = FormationMPC(
                 model, robot, settings, solver=make_solver(prob), problem=prob
             )
