@@ -24,6 +24,13 @@ the formation held exactly and turning rigidly with the leader (speed ``v``, cur
   sample next to a switch between forwards and backwards is left out of the turn-rate check
   (the switch itself is reported).
 
+The rigid-turn model is the first-order picture of a formation on a path whose curvature
+changes: a robot far down a chain sits where the leader was some time ago, and the model
+extrapolates that delay linearly in the curvature's rate of change. For a long chain it
+therefore overstates the turn rate its tail needs: on ``team-column-20`` (20 robots, 1 m
+apart, on a lemniscate) it asks 1.58 rad/s of the last ten robots, while the closed loop
+commands at most 0.68 rad/s and settles. Its warnings are warnings, not refusals.
+
 Everything is algebraic per sample (no chained numerical derivatives, which amplify noise
 link by link along a chain) and vectorised over time: a 50-robot, 60 s check takes some
 20 ms. The first time each robot breaks each limit is reported as a
