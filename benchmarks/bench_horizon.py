@@ -11,11 +11,12 @@ to ``N * step`` and the first ``--steps`` steps of the closed loop are run.
 
 Two code paths are measured:
 
-* ``compiled``: the problem's functions compiled to C (the library's default), for
-  ``N <= --compile-max-n``. The C source of the dense Gauss-Newton QP grows quickly with N
-  and the compile time with it (l-l: ~9 s at N = 10, ~66 s at N = 20, beyond
-  formation_mpc's 300 s compiler timeout at N = 30 on the 2-core machine of the first run),
-  so larger N are not compiled by default.
+* ``compiled``: the library's default, for ``N <= --compile-max-n``: the problem's
+  functions compiled to C, except that sources beyond 4 MB of C (l-l at N = 20) stay in
+  the virtual machine, which runs them faster than code compiled without optimisation
+  (the row then reads ``default (vm)``). The C source of the dense Gauss-Newton QP grows
+  quickly with N and the compile time with it (l-l: ~9 s at N = 10, ~66 s at N = 20 at
+  -O2), so larger N are not tried compiled by default.
 * ``vm``: the same functions in CasADi's virtual machine (``FORMATION_MPC_NO_COMPILE=1``),
   for every N (skip with ``--no-vm``).
 
@@ -151,7 +152,12 @@ def plot(report: dict[str, Any], path: Path) -> None:
     styles = {"compiled": ("-", "o"), "vm": ("--", "s")}
     for sc in report["scenarios"]:
         for mode in ("compiled", "vm"):
-            rows = [r for r in report["rows"] if r["scenario"] == sc and r["mode"] == mode]
+            # the library's default path ("compiled" or "default (vm)") against the VM
+            rows = [
+                r
+                for r in report["rows"]
+                if r["scenario"] == sc and (r["mode"] == "vm") == (mode == "vm")
+            ]
             if not rows:
                 continue
             n = np.array([r["N"] for r in rows])
@@ -284,7 +290,9 @@ def main(argv: list[str] | None = None) -> int:
                 model=sc.model,
                 N=N,
                 horizon_s=N * float(sc.mpc.step),
-                mode=mode,
+                # "default": the library's own choice, which leaves sources beyond
+                # formation_mpc.mpc.codegen.MAX_SOURCE_BYTES in the virtual machine.
+                mode=mode if mode == "vm" or rs[0]["compiled"] else "default (vm)",
                 compiled=rs[0]["compiled"],
                 compile_s_first=rs[0]["compile_s"],
                 compile_reason=rs[0]["compile_reason"],

@@ -24,24 +24,33 @@ from pathlib import Path
 
 import casadi as ca
 
-__all__ = ["CompileInfo", "cache_dir", "compile_functions", "optimisation_flag"]
+__all__ = [
+    "MAX_SOURCE_BYTES",
+    "CompileInfo",
+    "cache_dir",
+    "compile_functions",
+    "optimisation_flag",
+]
 
 _log = logging.getLogger("formation_mpc")
 
+#: Generated C sources larger than this (bytes) are left to CasADi's virtual machine.
+MAX_SOURCE_BYTES = 4_000_000
 
-def optimisation_flag(source_bytes: int) -> str:
-    """The compiler's optimisation level for a source of this size.
+
+def optimisation_flag(source_bytes: int) -> str | None:
+    """The compiler's optimisation level for a source of this size, or ``None``: don't compile.
 
     Compile time grows faster than the source (long horizons give sources of many MB), so
     large sources are built with less optimisation: measured on 2 cores, the l-l problem at
-    N = 10 (1.7 MB of C) takes 9.9 s at -O2 and 6.2 s at -O1, and at N = 20 over a minute
-    at -O2.
+    N = 10 (2 MB of C) takes 9.9 s at -O2 and 6.2 s at -O1. Sources beyond
+    :data:`MAX_SOURCE_BYTES` are not compiled at all: at -O0 the l-l problem at N = 20
+    (10 MB) took 22 s to build and then ran slower than CasADi's virtual machine (4.2
+    against 2.9 ms per step, measured).
     """
-    if source_bytes < 1_000_000:
-        return "-O2"
-    if source_bytes < 4_000_000:
-        return "-O1"
-    return "-O0"
+    if source_bytes >= MAX_SOURCE_BYTES:
+        return None
+    return "-O2" if source_bytes < 1_000_000 else "-O1"
 
 
 @dataclass(frozen=True)
@@ -94,6 +103,13 @@ def compile_functions(
         gen.add(f)
     source = gen.dump()
     opt = optimisation_flag(len(source))
+    if opt is None:
+        reason = (
+            f"{len(source) // 1_000_000} MB of C: beyond {MAX_SOURCE_BYTES // 1_000_000} MB "
+            "the virtual machine runs faster than code compiled without optimisation"
+        )
+        _log.info("not compiling %s (%s)", tag, reason)
+        return originals, CompileInfo(False, False, 0.0, "", reason)
     digest = hashlib.sha256((source + ca.__version__ + opt).encode()).hexdigest()[:20]
     folder = cache_dir()
     lib = folder / f"{tag}_{digest}.so"
