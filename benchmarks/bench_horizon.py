@@ -166,12 +166,14 @@ def plot(report: dict[str, Any], path: Path) -> None:
             ls, mk = styles[mode]
             model = rows[0]["model"]
             c = colours.get(sc, None)
-            ax_t.plot(n, med, ls, marker=mk, color=c, label=f"{sc} ({model}), {mode}")
+            label = "library default" if mode == "compiled" else mode
+            ax_t.plot(n, med, ls, marker=mk, color=c, label=f"{sc} ({model}), {label}")
             ax_t.plot(n, p95, ls, marker=mk, color=c, alpha=0.35, markersize=4)
-            if mode == "compiled":
+            built = [r for r in rows if r["compiled"]]  # rows left to the VM compile nothing
+            if mode == "compiled" and built:
                 ax_c.plot(
-                    n,
-                    [max(r["compile_s_first"], 1e-3) for r in rows],
+                    [r["N"] for r in built],
+                    [max(r["compile_s_first"], 1e-3) for r in built],
                     "-",
                     marker="o",
                     color=c,
@@ -184,7 +186,7 @@ def plot(report: dict[str, Any], path: Path) -> None:
                 marker=mk,
                 color=c,
                 alpha=0.5,
-                label=f"{sc} ({model}), {mode}: construction, warm cache",
+                label=f"{sc} ({model}), {label}: construction, warm cache",
             )
     step_ms = 1e3 * report["step_s"]
     ax_t.axhline(step_ms, color="k", lw=0.8, ls=":")
