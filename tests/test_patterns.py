@@ -13,7 +13,7 @@ from formation_mpc.leaders.paths import make_leader
 from formation_mpc.robot import RobotSpec
 from formation_mpc.scenarios import PATTERN_TYPES as SCHEMA_PATTERN_TYPES
 from formation_mpc.scenarios import load_scenario
-from formation_mpc.team.feasibility import FeasibilityWarning, check_feasibility
+from formation_mpc.team.feasibility import FeasibilityWarning, _hold_slot, check_feasibility
 from formation_mpc.team.graph import LEADER, FormationGraph, Link
 from formation_mpc.team.patterns import (
     PATTERN_TYPES,
@@ -232,22 +232,40 @@ def test_column_on_a_straight_line_is_feasible() -> None:
     assert all(w.value == pytest.approx(0.3, rel=1e-9) for w in warnings)
 
 
-@pytest.mark.parametrize("name", ["team-wedge-10", "team-obstacle-gap"])
+@pytest.mark.parametrize("name", ["team-wedge-10", "team-column-20", "team-obstacle-gap"])
 def test_registered_team_scenarios_are_feasible(name: str) -> None:
     s = load_scenario(name)
     assert check_feasibility(s.team_graph(), s.build_leader(), s.robot_spec(), s.duration) == []
     assert s.feasibility_warnings() == []
 
 
-def test_column_of_twenty_warns_of_the_rigid_model_overestimate() -> None:
-    # The check's rigid-turn model extrapolates a long chain's change of shape linearly and
-    # overstates the tail's turn rate on the lemniscate: it asks 1.58 rad/s of f11..f20,
-    # while the closed loop (tests/test_team_scenarios.py) commands at most 0.68 rad/s and
-    # settles. Recorded here so that a change of the check shows up (see README).
-    s = load_scenario("team-column-20")
+@pytest.mark.parametrize("d, warns", [(0.1, True), (0.3, True), (0.4, False), (0.5, False)])
+def test_check_sees_the_columns_heading_wobble_grow_when_d_is_below_the_spacing(
+    d: float, warns: bool
+) -> None:
+    # Closed loop (README): the 20-robot column on the lemniscate fails at d = 0.1 and 0.3
+    # and settles at 0.4 and 0.5. Holding every slot exactly needs more than w_max far down
+    # the chain in the first two cases only, and never near its head.
+    s = load_scenario("team-column-20").replace(**{"robot.d": d})
     warnings = s.feasibility_warnings()
-    assert [w.robot for w in warnings] == [f"f{i}" for i in range(11, 21)]
-    assert all(w.kind == "w_max" and abs(w.value) < 1.6 for w in warnings)
+    assert bool(warnings) == warns
+    assert all(w.kind == "w_max" for w in warnings)
+    assert all(int(w.robot[1:]) > 5 for w in warnings)
+
+
+def test_holding_a_slot_on_a_steady_turn_turns_at_the_leaders_rate() -> None:
+    R, rate, l = 2.0, 0.25, 0.5
+    leader = make_leader({"path": "circle", "center": [0, 0], "radius": R, "rate": rate})
+    t = np.linspace(0.0, 20.0, 401)
+    tr = leader.sample(t)
+    ref = (tr.poses[:, :2], tr.poses[:, 2], tr.inputs[:, 0], tr.inputs[:, 1])
+    rho = math.sqrt(R**2 + l**2 - D**2)  # the centre's radius in the steady turn
+    heading0 = tr.poses[0, 2] - math.atan2(l, R) - math.atan2(D, rho)
+    centre, _, v, w = _hold_slot(ref, l, PI, D, t, heading0)
+    # RK4 on a linearly interpolated slot velocity: measured errors 3e-6 (w), 2e-8 (v)
+    np.testing.assert_allclose(w, rate, rtol=0, atol=1e-5)
+    np.testing.assert_allclose(v, rate * rho, rtol=0, atol=1e-6)
+    np.testing.assert_allclose(np.hypot(centre[:, 0], centre[:, 1]), rho, rtol=0, atol=1e-5)
 
 
 def test_placement_warning_for_an_l_l_link() -> None:

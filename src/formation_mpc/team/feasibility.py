@@ -18,23 +18,27 @@ the formation held exactly and turning rigidly with the leader (speed ``v``, cur
   point's velocity has a negative component along it); the robots that follow it use this
   centre and heading.
 - The speed it needs is the rigid motion's speed at its centre, ``|w| rho`` (``rho`` its
-  distance from the centre of rotation; negative when backwards), exact for a steady turn;
-  the turn rate it needs is the time derivative of its direction of motion along the path
-  (the leader's ``w`` plus the formation's change of shape as the curvature changes). A
-  sample next to a switch between forwards and backwards is left out of the turn-rate check
-  (the switch itself is reported).
+  distance from the centre of rotation; negative when backwards), exact for a steady turn.
+- The turn rate it needs: for an l-psi link, the rate that holds its slot exactly, given
+  how its ref actually moves (:func:`_hold_slot`: the slot's velocity is algebraic in the
+  ref's motion, and the hand point's offset ``d`` leaves the heading a first-order lag
+  behind it, integrated over time from the rigid heading at ``t = 0``). For an l-l link,
+  the time derivative of its rigid direction of motion (the leader's ``w`` plus the
+  formation's change of shape as the curvature changes). The rigid picture is the
+  first-order one of a formation following a changing curvature: a robot far down a chain
+  sits where the leader was some time ago, and the rigid shape extrapolates that delay
+  linearly; on ``team-column-20`` it asked 1.58 rad/s of the last ten robots, where the
+  closed loop commands at most 0.68 rad/s. Holding the slots exactly also shows where a
+  chain amplifies heading wobbles (``d`` below the spacing): the same column warns at
+  ``d = 0.1`` and ``0.3`` m, where its closed loop fails, and not at ``0.4`` and ``0.5``,
+  where it settles. A sample next to a switch between forwards and backwards is left out
+  of the turn-rate check (the switch itself is reported).
 
-The rigid-turn model is the first-order picture of a formation on a path whose curvature
-changes: a robot far down a chain sits where the leader was some time ago, and the model
-extrapolates that delay linearly in the curvature's rate of change. For a long chain it
-therefore overstates the turn rate its tail needs: on ``team-column-20`` (20 robots, 1 m
-apart, on a lemniscate) it asks 1.58 rad/s of the last ten robots, while the closed loop
-commands at most 0.68 rad/s and settles. Its warnings are warnings, not refusals.
-
-Everything is algebraic per sample (no chained numerical derivatives, which amplify noise
-link by link along a chain) and vectorised over time: a 50-robot, 60 s check takes some
-20 ms. The first time each robot breaks each limit is reported as a
-:class:`FeasibilityWarning`.
+Everything else is algebraic per sample (no chained numerical derivatives, which amplify
+noise link by link along a chain) and vectorised over time; the heading of an l-psi link is
+one small ODE per robot, so a 20-robot, 60 s check takes 0.1 s (0.7 s when a chain's
+wobble grows and the ODE needs short steps). The first time each robot breaks each limit
+is reported as a :class:`FeasibilityWarning`.
 """
 
 from __future__ import annotations
@@ -180,6 +184,62 @@ def _centre(
     return hand - d * e, np.arctan2(e[:, 1], e[:, 0])
 
 
+def _perp(angle: NDArray[np.float64]) -> NDArray[np.float64]:
+    return np.stack([-np.sin(angle), np.cos(angle)], axis=-1)
+
+
+#: World-frame motion of a robot: centre ``(n, 2)``, heading, speed along it, turn rate.
+_Motion = tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]
+
+
+def _hold_slot(
+    ref: _Motion, l: float, psi: float, d: float, t: NDArray[np.float64], heading0: float
+) -> _Motion:
+    """The motion of a robot whose hand point holds an l-psi slot exactly.
+
+    The slot ``h = c_ref + l u(theta_ref + psi)`` moves with ``h' = v_ref u(theta_ref) +
+    l w_ref u_perp(theta_ref + psi)``, algebraically from the ref's motion. A hand point
+    ``d`` ahead of the axle moves with ``v u(theta) + d w u_perp(theta)``, so holding the slot
+    takes ``v = h' . u(theta)``, ``w = h' . u_perp(theta) / d``, and the heading obeys
+    ``theta' = w`` (the zero dynamics of the hand point), integrated here with RK4 from
+    ``heading0`` (the rigid-turn heading at ``t = 0``). Along a chain of such links this is
+    where heading wobbles grow or decay (README: they grow when ``d < l``).
+    """
+    c_r, th_r, v_r, w_r = ref
+    hand = c_r + l * _unit(th_r + psi)
+    hdot = v_r[:, None] * _unit(th_r) + (l * w_r)[:, None] * _perp(th_r + psi)
+    n = len(t)
+    theta = np.empty(n)
+    theta[0] = heading0
+    hx, hy = hdot[:, 0].tolist(), hdot[:, 1].tolist()
+    speed = float(np.hypot(hdot[:, 0], hdot[:, 1]).max()) if n else 0.0
+
+    def rate(x: float, y: float, th: float) -> float:
+        return (-x * math.sin(th) + y * math.cos(th)) / d
+
+    th = heading0
+    for k in range(n - 1):
+        dt = float(t[k + 1] - t[k])
+        sub = max(1, math.ceil(speed * dt / d / 0.5))  # RK4 well inside its stability limit
+        h = dt / sub
+        for j in range(sub):
+            a0, a1 = j / sub, (j + 1) / sub
+            am = 0.5 * (a0 + a1)
+            x0, y0 = hx[k] + a0 * (hx[k + 1] - hx[k]), hy[k] + a0 * (hy[k + 1] - hy[k])
+            xm, ym = hx[k] + am * (hx[k + 1] - hx[k]), hy[k] + am * (hy[k + 1] - hy[k])
+            x1, y1 = hx[k] + a1 * (hx[k + 1] - hx[k]), hy[k] + a1 * (hy[k + 1] - hy[k])
+            k1 = rate(x0, y0, th)
+            k2 = rate(xm, ym, th + 0.5 * h * k1)
+            k3 = rate(xm, ym, th + 0.5 * h * k2)
+            k4 = rate(x1, y1, th + h * k3)
+            th += h * (k1 + 2 * k2 + 2 * k3 + k4) / 6.0
+        theta[k + 1] = th
+    u, up = _unit(theta), _perp(theta)
+    v = np.einsum("ij,ij->i", hdot, u)
+    w = np.einsum("ij,ij->i", hdot, up) / d
+    return hand - d * u, theta, v, w
+
+
 def _near(mask: NDArray[np.bool_], width: int = 2) -> NDArray[np.bool_]:
     """Samples within ``width`` of a change of ``mask``."""
     out = np.zeros(len(mask), dtype=bool)
@@ -227,6 +287,9 @@ def check_feasibility(
     centre: dict[str, NDArray[np.float64]] = {LEADER: np.zeros((len(t), 2))}
     heading: dict[str, NDArray[np.float64]] = {LEADER: np.zeros(len(t))}
     glitch: dict[str, NDArray[np.bool_]] = {LEADER: np.zeros(len(t), dtype=bool)}
+    # world-frame motion, for the turn rates of l-psi links (see _hold_slot)
+    lead_c = track.poses[:, :2]
+    world: dict[str, _Motion] = {LEADER: (lead_c, th_lead, track.inputs[:, 0], track.inputs[:, 1])}
     found: dict[str, list[FeasibilityWarning]] = {}
 
     for name in graph.order:
@@ -254,6 +317,18 @@ def check_feasibility(
         )
         motion = np.unwrap(th_lead + th_rel - np.pi * backwards)
         w = np.where(skip, 0.0, np.gradient(motion, t, edge_order=2))
+        if lk.kind == "l-psi":
+            # The turn rate that holds the slot exactly, from the ref's actual motion: the
+            # rigid turn's rate of change of shape is a first-order picture of how a
+            # formation follows a changing curvature, and overstates it far down a chain.
+            l, psi = lk.desired
+            heading0 = float(th_lead[0] + th_rel[0])
+            world[name] = _hold_slot(world[lk.refs[0]], l, psi, d, t, heading0)
+            w = np.where(skip | backwards, 0.0, world[name][3])
+        else:
+            rot = np.stack([_unit(th_lead), _perp(th_lead)], axis=-1)  # columns: x, y axes
+            c_world = lead_c + np.einsum("nij,nj->ni", rot, c_rel)
+            world[name] = (c_world, th_lead + th_rel, v, w)
         speed = np.abs(v)
 
         k = _first(speed > robot.v_max * (1 + _SLACK))
