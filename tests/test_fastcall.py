@@ -58,3 +58,16 @@ def test_numeric_function_reports_failure_and_wrong_arity():
 @given(arrays(np.float64, st.integers(0, 30), elements=st.floats(-50, 50)))
 def test_unwrap_equals_numpy(angles):
     np.testing.assert_allclose(_unwrap(angles), np.unwrap(angles), rtol=0, atol=1e-12)
+
+
+def test_numeric_function_refuses_arguments_of_the_wrong_shape():
+    nf = NumericFunction(_example())
+    with pytest.raises(ValueError, match=r"input 1 \(i1\) must have shape \(2, 3\), got \(3, 2\)"):
+        nf(np.ones(3), np.ones((3, 2)))  # a transposed matrix is not silently reordered
+    with pytest.raises(ValueError, match=r"input 0 \(i0\) must have shape \(3, 1\), got \(2,\)"):
+        nf(np.ones(2), np.ones((2, 3)))
+    # a column vector takes (n,), (n, 1) and (1, n); a matrix its column-major entries
+    a = nf(np.arange(3.0), np.arange(6.0).reshape(2, 3))
+    b = nf(np.arange(3.0).reshape(1, 3), np.arange(6.0).reshape(2, 3).reshape(-1, order="F"))
+    for x, y in zip(a, b, strict=True):
+        np.testing.assert_array_equal(x, y)

@@ -209,3 +209,24 @@ def test_commands_in_U_for_random_states_and_settings(
     for k in range(2):
         u, _ = ctrl.step(t + k * step, np.array([[x, y, th]]), LEADER)
         assert np.all(np.isfinite(u)) and robot.contains(u)
+
+
+def test_previous_plan_fallback_is_eq13s_plan_even_when_the_roll_out_was_chosen():
+    # The straight-leader trap of tests/test_mpc.py: from step 8 on the solver starts from
+    # the roll-out (measured). A failing solver then falls back to eq. 13's constructed plan,
+    # as documented, not to the roll-out it was started from.
+    from formation_mpc.leaders import Line
+
+    leader = Line(start=(0.0, 0.0), heading=0.0, speed=0.3)
+    ctrl = FormationMPC(LPsiModel(0.1, [0.5, 3 * np.pi / 4]), ROBOT, MPCSettings())
+    poses = np.array([[-0.5, -0.1, 0.0]])
+    for k in range(9):
+        u, info = ctrl.step(0.2 * k, poses, leader)
+        poses = arc_step(poses, u, 0.2)
+    constructed = ctrl.guess
+    ctrl.solver = Faulty(ctrl.solver, "nan", after=0)
+    u, info = ctrl.step(0.2 * 9, poses, leader)
+    assert info.extra["warm_start"] == "rollout"
+    assert info.fallback == "previous_plan"
+    np.testing.assert_array_equal(info.plan, constructed)
+    np.testing.assert_array_equal(u, ROBOT.saturate(constructed[0]))

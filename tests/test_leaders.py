@@ -573,3 +573,10 @@ def test_make_leader_errors(spec: dict[str, object], pattern: str) -> None:
 def test_make_leader_rejects_non_mapping() -> None:
     with pytest.raises(ValueError, match=r"^leader: must be a mapping"):
         make_leader([("path", "circle")])  # type: ignore[arg-type]
+
+
+def test_sampling_no_times_gives_an_empty_track():
+    from formation_mpc.leaders import Circle
+
+    track = Circle(radius=0.8, rate=0.5).sample([])
+    assert track.poses.shape == (0, 3) and track.inputs.shape == (0, 2) and track.times.size == 0

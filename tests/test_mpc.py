@@ -241,7 +241,7 @@ def test_best_warm_start_escapes_the_trap_of_the_eq13_plan():
 
 
 class _ByParts:
-    """The built-in solver without its fused step: the controller then solves by parts."""
+    """The built-in solver behind a wrapper: the controller then solves by parts."""
 
     def __init__(self, inner):
         self.inner, self.penalty, self.calls = inner, inner.penalty, 0
@@ -249,6 +249,18 @@ class _ByParts:
     def solve(self, *args, **kwargs):
         self.calls += 1
         return self.inner.solve(*args, **kwargs)
+
+
+class _Counted:
+    """Counts the fused steps that returned (a fused step that raises is not counted)."""
+
+    def __init__(self, solver):
+        self.inner, self.calls = solver.solve_step, 0
+
+    def __call__(self, *args, **kwargs):
+        out = self.inner(*args, **kwargs)
+        self.calls += 1
+        return out
 
 
 @pytest.mark.parametrize("name", ["paper-fig2", "paper-fig7", "paper-fig9"])
@@ -259,10 +271,10 @@ def test_fused_step_equals_the_step_by_parts(name):
     fused = build_controller(sc, "mpc")
     parts = build_controller(sc, "mpc")
     parts.solver = _ByParts(parts.solver)
-    counted = _ByParts(fused.solver)
-    fused.solver.solve = counted.solve  # counts any fall-back to solving by parts
+    counted = _Counted(fused.solver)
+    fused.solver.solve_step = counted
     a, b = simulate(sc, fused, duration=20.0), simulate(sc, parts, duration=20.0)
-    assert counted.calls == 0 and parts.solver.calls == 100
+    assert counted.calls == 100 and parts.solver.calls == 100  # every step, each its way
     # The same compiled functions make the same decisions on the same numbers: equal, not
     # merely close.
     np.testing.assert_array_equal(a.follower_poses, b.follower_poses)
@@ -270,14 +282,33 @@ def test_fused_step_equals_the_step_by_parts(name):
         assert list(a.diagnostics[key]) == list(b.diagnostics[key]), key
 
 
-def test_fused_step_falls_back_to_parts_when_a_qp_solver_raises():
+def test_a_replaced_solve_is_called_step_by_step():
+    sc = load_scenario("paper-fig2")
+    ctrl = build_controller(sc, "mpc")
+    calls = []
+    inner = ctrl.solver.solve
+
+    def solve(*args, **kwargs):
+        calls.append(1)
+        return inner(*args, **kwargs)
+
+    ctrl.solver.solve = solve
+    ctrl.step(0.0, np.asarray(sc.initial_poses, dtype=float), sc.build_leader())
+    assert calls == [1]
+
+
+@pytest.mark.parametrize("error", [RuntimeError, ValueError])
+def test_a_failed_fused_step_leaves_no_trace(error):
+    # When the fused call raises (a QP solver failing inside it), the step is taken by
+    # parts; the command and the diagnostics are then those of a controller that never
+    # tried the fused call, so the failed attempt changed no state.
     sc = load_scenario("paper-fig2")
     ctrl = build_controller(sc, "mpc")
     ref = build_controller(sc, "mpc")
     ref.solver = _ByParts(ref.solver)
 
     def raising(*args, **kwargs):
-        raise RuntimeError("QP solver failed")
+        raise error("QP solver failed")
 
     ctrl.solver.solve_step = raising
     leader = sc.build_leader()

@@ -306,3 +306,14 @@ def test_bad_feasibility_requests() -> None:
     with pytest.raises(ValueError, match="n_samples"):
         check_feasibility(graph, _line_leader(), ROBOT, 5.0, n_samples=2)
     assert check_feasibility(graph, _line_leader(), ROBOT, 5.0, n_samples=11) == []
+
+
+def test_holding_a_slot_gives_way_to_the_rigid_model_where_it_cannot_be_integrated() -> None:
+    leader = make_leader({"path": "circle", "center": [0, 0], "radius": 2.0, "rate": 0.25})
+    t = np.linspace(0.0, 5.0, 101)
+    tr = leader.sample(t)
+    ref = (tr.poses[:, :2], tr.poses[:, 2], tr.inputs[:, 0], tr.inputs[:, 1])
+    assert _hold_slot(ref, 0.5, PI, 1e-6, t, 0.0) is None  # would need 10^5 RK4 steps
+    bad = (ref[0], ref[1], np.where(t > 2.0, np.nan, ref[2]), ref[3])
+    assert _hold_slot(bad, 0.5, PI, D, t, 0.0) is None
+    assert _hold_slot(ref, 0.5, PI, D, t[:1], 0.0) is not None  # a single sample

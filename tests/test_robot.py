@@ -84,11 +84,23 @@ def test_wrap_to_pi():
     assert np.allclose(a, [np.pi, np.pi, np.pi, 0.1, -3.2 + 2 * np.pi])
 
 
-@given(st.lists(st.floats(allow_nan=True, allow_infinity=True, width=64), min_size=2, max_size=2))
-def test_saturate_always_inside(u):
-    spec = RobotSpec()
-    out = spec.saturate(u)
+@given(
+    st.lists(st.floats(allow_nan=True, allow_infinity=True, width=64), min_size=2, max_size=8),
+    st.sampled_from([0.0, 0.1]),
+    st.booleans(),
+)
+def test_saturate_always_inside(u, v_min, fortran):
+    # any finite or non-finite input, a positive v_min, and a Fortran-ordered layout
+    spec = RobotSpec(v_min=v_min)
+    arr = np.asarray(u[: len(u) // 2 * 2], dtype=float).reshape(-1, 2)
+    if fortran:
+        arr = np.asfortranarray(np.stack([arr, arr]))
+    out = spec.saturate(arr)
+    assert out.shape == arr.shape
     assert spec.contains(out)
+    finite = np.isfinite(arr)
+    assert np.all(out[~finite & (np.arange(2) == 0)] == v_min)  # a stop, or v_min above 0
+    assert np.all(out[~finite & (np.arange(2) == 1)] == 0.0)
 
 
 @pytest.mark.parametrize(

@@ -80,15 +80,16 @@ class RobotSpec:
     def saturate(self, u: ArrayLike) -> NDArray[np.float64]:
         """Clip inputs ``[v, w]`` (shape ``(2,)`` or ``(n, 2)``) into the box ``U``.
 
-        Non-finite entries become 0 (a stop on that channel), so the result is always a
-        command a robot may be sent, whatever produced ``u``.
+        Non-finite entries become 0 (a stop on that channel) before clipping (so ``v_min``
+        if that is above 0), so the result is always a command a robot may be sent,
+        whatever produced ``u``.
         """
-        arr = np.array(u, dtype=float)
+        arr = np.array(u, dtype=float, order="C")  # C order: the reshape below is a view
         bad = ~np.isfinite(arr)
-        flat = arr.reshape(-1, 2)
-        np.clip(flat, self._bounds[0], self._bounds[1], out=flat)
         if bad.any():
             arr[bad] = 0.0
+        flat = arr.reshape(-1, 2)
+        np.clip(flat, self._bounds[0], self._bounds[1], out=flat)
         return arr
 
     def contains(self, u: ArrayLike, tol: float = 0.0) -> bool:

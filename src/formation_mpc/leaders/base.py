@@ -88,6 +88,8 @@ class Leader(ABC):
     def sample(self, times: ArrayLike) -> LeaderTrack:
         """Poses and inputs at the given times (heading unwrapped along ``times``)."""
         t = np.atleast_1d(np.asarray(times, dtype=float))
+        if t.size == 0:
+            return LeaderTrack(times=t, poses=np.empty((0, 3)), inputs=np.empty((0, 2)))
         p, dp, ddp = self.derivatives(t)
         dx, dy = dp[:, 0], dp[:, 1]
         speed2 = dx * dx + dy * dy

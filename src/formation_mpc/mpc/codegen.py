@@ -105,7 +105,7 @@ def compile_functions(
     opt = optimisation_flag(len(source))
     if opt is None:
         reason = (
-            f"{len(source) // 1_000_000} MB of C: beyond {MAX_SOURCE_BYTES // 1_000_000} MB "
+            f"{len(source) / 1e6:.1f} MB of C: beyond {MAX_SOURCE_BYTES / 1e6:.0f} MB "
             "the virtual machine runs faster than code compiled without optimisation"
         )
         _log.info("not compiling %s (%s)", tag, reason)

@@ -41,7 +41,7 @@ from formation_mpc.errors import SingularGeometryError
 from formation_mpc.formations.base import FormationModel
 from formation_mpc.leaders.base import LeaderTrack
 from formation_mpc.mpc.problem import Avoidance, MPCProblem, MPCSettings
-from formation_mpc.mpc.sqp import SolveResult, make_solver
+from formation_mpc.mpc.sqp import GaussNewtonSQP, SolveResult, make_solver
 from formation_mpc.robot import RobotSpec, arc_step
 
 __all__ = ["BEST_START_FACTOR", "REGION_FALLBACK_TOL", "FormationMPC", "LeaderPreview", "StepInfo"]
@@ -147,6 +147,8 @@ class FormationMPC:
             raise ValueError("problem: a shared problem must have this model's kind and settings")
         self.problem = problem
         self.solver = solver if solver is not None else make_solver(self.problem)
+        if isinstance(self.solver, GaussNewtonSQP):  # build the fused step now, not in step 1
+            self.solver.step_function(settings.max_iterations)
         self._K = np.asarray(settings.K, dtype=float)
         self.reset()
 
@@ -231,6 +233,7 @@ class FormationMPC:
             obstacles=obstacles,
             last_command=self.last_plan[0],
         )
+        constructed = self._guess  # eq. 13's plan for this step (the fallback's first choice)
         fault, status = "", ""
         res: SolveResult | None = None
         finish_out: list[NDArray[np.float64]] | None = None
@@ -264,13 +267,13 @@ class FormationMPC:
                 # constructed plan of eq. 13 if that one keeps it. (Small violations of an
                 # unconverged plan are left alone: replaying old plans for them was seen to
                 # lock a follower into a 3-step cycle.)
-                h_guess = prob.region_values(guess, p)
+                h_guess = prob.region_values(constructed, p)
                 if np.all(np.isfinite(h_guess)) and not self._outside_region(h_guess):
                     fault = "terminal_region"
             if not fault:
                 plan = res.u.reshape(prob.N, nf, 2)
         if plan is None:
-            plan, fallback = self._fallback_plan(guess, track, poses)
+            plan, fallback = self._fallback_plan(constructed, track, poses)
             finished = self._finish(plan, p)
         elif finish_out is not None:  # the fused step already finished the optimised plan
             finished = self._store_finish(finish_out)
@@ -305,18 +308,22 @@ class FormationMPC:
     ) -> tuple[NDArray[np.float64], str, SolveResult, list[NDArray[np.float64]]] | None:
         """First guess, solve and finish in one call, when the solver offers it.
 
-        Used with the built-in SQP solver and no ``max_solve_time`` (the budget is checked
-        between iterations, so that path runs them one by one). Returns ``None`` when it
-        does not apply or a QP solver raised: the step is then taken by parts, which
-        retries with the backup QP solver and reports any fault.
+        Used with the built-in SQP solver (its own ``solve``, not a replacement) and no
+        ``max_solve_time`` (the budget is checked between iterations, so that path runs
+        them one by one). Returns ``None`` when it does not apply or the call raised: the
+        step is then taken by parts, which retries with the backup QP solver and reports
+        any fault. The call changes no state of the controller.
         """
-        solve_step = getattr(self.solver, "solve_step", None)
-        if solve_step is None or self.settings.max_solve_time is not None:
+        solver = self.solver
+        if not isinstance(solver, GaussNewtonSQP) or self.settings.max_solve_time is not None:
+            return None
+        # A subclass or an instance that replaces solve() gets it called, step by step.
+        if type(solver).solve is not GaussNewtonSQP.solve or "solve" in vars(solver):
             return None
         if not np.all(np.isfinite(p)):
             return None
         try:
-            rolled, guess, res, finish_out = solve_step(
+            rolled, guess, res, finish_out = solver.solve_step(
                 self._guess,
                 p,
                 self._K,
@@ -324,7 +331,7 @@ class FormationMPC:
                 self.settings.warm_start == "best",
                 BEST_START_FACTOR,
             )
-        except RuntimeError:
+        except Exception:  # the step by parts then retries and reports it
             return None
         return guess, "rollout" if rolled else "eq13", res, finish_out
 

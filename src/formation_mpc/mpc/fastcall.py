@@ -56,6 +56,7 @@ class NumericFunction:
         self._ins = [np.zeros(f.nnz_in(i)) for i in range(f.n_in())]
         self._outs = [np.zeros(f.nnz_out(i)) for i in range(f.n_out())]
         self._shapes = [(f.size1_out(i), f.size2_out(i)) for i in range(f.n_out())]
+        self._in_shapes = [(f.size1_in(i), f.size2_in(i)) for i in range(f.n_in())]
         for i, a in enumerate(self._ins):
             self._buffer.set_arg(i, memoryview(a))
         for i, a in enumerate(self._outs):
@@ -67,18 +68,29 @@ class NumericFunction:
         return str(self.function.name())
 
     def __call__(self, *args: ArrayLike | float) -> list[NDArray[np.float64]]:
-        """Evaluate at ``args`` (one per input; matrices in column-major order of nonzeros).
+        """Evaluate at ``args``, one per input.
+
+        An input of shape ``(r, c)`` takes a scalar (broadcast), a 2-D array of that shape, or
+        a 1-D array of its ``r * c`` entries in column-major order (a vector: of its ``r``
+        entries); anything else is refused, as a plain CasADi call refuses it.
 
         Raises:
+            ValueError: An argument of the wrong shape.
             RuntimeError: The evaluation failed (CasADi's message, or its return code).
         """
         if len(args) != len(self._ins):
             raise TypeError(f"{self.name}: expected {len(self._ins)} arguments, got {len(args)}")
-        for dst, a in zip(self._ins, args, strict=True):
-            if isinstance(a, np.ndarray) and a.ndim > 1:
-                dst[:] = a.reshape(-1, order="F")
+        for i, (dst, a) in enumerate(zip(self._ins, args, strict=True)):
+            r, c = self._in_shapes[i]
+            arr = np.asarray(a, dtype=float)
+            shape = arr.shape
+            if shape in ((), (r * c,), (r, c)) or (c == 1 and shape == (1, r)):
+                dst[:] = arr.reshape(-1, order="F") if arr.ndim == 2 else arr
             else:
-                dst[:] = a
+                raise ValueError(
+                    f"{self.name}: input {i} ({self._f.name_in(i)}) must have shape "
+                    f"{(r, c)}, got {shape}"
+                )
         self._trigger()
         flag = self._buffer.ret()
         if flag:

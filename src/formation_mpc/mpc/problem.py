@@ -415,7 +415,7 @@ class MPCProblem:
         # Eq. 13: the plan shifted by one interval, the terminal law filling the last one;
         # where G is singular or the law is not finite, the last input is held. The
         # published plan is the same with the feed-forward law (for robots that follow).
-        # Both are saturated, non-finite entries becoming 0 as in RobotSpec.saturate.
+        # Both are saturated as by RobotSpec.saturate (non-finite entries 0, then clipped).
         lo, hi = np.tile(self.robot.lower, nf), np.tile(self.robot.upper, nf)
         last = u[(N - 1) * nu :]
         regular = ca.fabs(sing) >= 1e-6
@@ -426,7 +426,7 @@ class MPCProblem:
 
         def saturated(x: ca.SX) -> ca.SX:
             lb, ub = np.tile(lo, x.shape[0] // nu), np.tile(hi, x.shape[0] // nu)
-            return ca.if_else(ca.fabs(x) < ca.inf, ca.fmin(ca.fmax(x, lb), ub), 0)
+            return ca.fmin(ca.fmax(ca.if_else(ca.fabs(x) < ca.inf, x, 0), lb), ub)
 
         self.finish_fn = ca.Function(
             "fmpc_finish",

@@ -307,6 +307,8 @@ class GaussNewtonSQP:
     ) -> tuple[bool, NDArray[np.float64], SolveResult, list[NDArray[np.float64]]]:
         """:meth:`step_function` evaluated: (roll-out chosen, first guess, result, finish).
 
+        The result's ``solve_time`` covers the whole call (first guess and finish included).
+
         Raises:
             RuntimeError: A QP solver raised; nothing was decided.
         """
@@ -314,7 +316,7 @@ class GaussNewtonSQP:
         out = self.step_function(max_iterations)(guess, p, gains, float(best), factor)
         use_roll, start, u, it, code, J, h, history = out[:8]
         status = STEP_STATUSES[int(code[0])]
-        hist = [float(v) for v in history if np.isfinite(v)]
+        hist = [float(v) for v in history if not np.isnan(v)]  # NaN: no iteration
         J_out = float(J[0])
         failed = status.startswith("qp_") and not hist
         ok = bool(np.all(np.isfinite(u)) and np.isfinite(J_out)) and not failed

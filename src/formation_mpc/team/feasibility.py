@@ -31,13 +31,16 @@ the formation held exactly and turning rigidly with the leader (speed ``v``, cur
   closed loop commands at most 0.68 rad/s. Holding the slots exactly also shows where a
   chain amplifies heading wobbles (``d`` below the spacing): the same column warns at
   ``d = 0.1`` and ``0.3`` m, where its closed loop fails, and not at ``0.4`` and ``0.5``,
-  where it settles. A sample next to a switch between forwards and backwards is left out
+  where it settles (nor at ``0.35``, where the closed loop just fails: the check is about
+  holding the slots, not about the errors of a real closed loop). Robots the rigid model
+  has driving backwards, and ODEs that would need too many steps, keep the rigid rate. A
+  sample next to a switch between forwards and backwards is left out
   of the turn-rate check (the switch itself is reported).
 
-Everything else is algebraic per sample (no chained numerical derivatives, which amplify
-noise link by link along a chain) and vectorised over time; the heading of an l-psi link is
-one small ODE per robot, so a 20-robot, 60 s check takes 0.1 s (0.7 s when a chain's
-wobble grows and the ODE needs short steps). The first time each robot breaks each limit
+Everything else is algebraic per sample and vectorised over time (the only numerical
+derivative is the rigid turn rate of l-l links, which an l-psi child then takes as its ref's
+rate); the heading of an l-psi link is one small ODE per robot, so a 20-robot, 60 s check
+takes less than 0.1 s here. The first time each robot breaks each limit
 is reported as a :class:`FeasibilityWarning`.
 """
 
@@ -192,9 +195,13 @@ def _perp(angle: NDArray[np.float64]) -> NDArray[np.float64]:
 _Motion = tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]
 
 
+#: Most RK4 sub-steps per sample in :func:`_hold_slot` (beyond, the rigid rate is used).
+_MAX_SUBSTEPS = 50
+
+
 def _hold_slot(
     ref: _Motion, l: float, psi: float, d: float, t: NDArray[np.float64], heading0: float
-) -> _Motion:
+) -> _Motion | None:
     """The motion of a robot whose hand point holds an l-psi slot exactly.
 
     The slot ``h = c_ref + l u(theta_ref + psi)`` moves with ``h' = v_ref u(theta_ref) +
@@ -204,6 +211,12 @@ def _hold_slot(
     ``theta' = w`` (the zero dynamics of the hand point), integrated here with RK4 from
     ``heading0`` (the rigid-turn heading at ``t = 0``). Along a chain of such links this is
     where heading wobbles grow or decay (README: they grow when ``d < l``).
+
+    The heading relaxes onto the slot's direction of motion at the rate ``|h'| / d``; driving
+    backwards, it would run away from it (a hand point ahead of a reversing axle jackknifes),
+    so robots that drive backwards are left to the rigid model. Returns ``None`` where the
+    ODE cannot be integrated reliably (non-finite motion, or more than
+    :data:`_MAX_SUBSTEPS` RK4 steps per sample for a tiny ``d``).
     """
     c_r, th_r, v_r, w_r = ref
     hand = c_r + l * _unit(th_r + psi)
@@ -211,8 +224,15 @@ def _hold_slot(
     n = len(t)
     theta = np.empty(n)
     theta[0] = heading0
+    if not np.all(np.isfinite(hdot)) or not math.isfinite(heading0):
+        return None
     hx, hy = hdot[:, 0].tolist(), hdot[:, 1].tolist()
-    speed = float(np.hypot(hdot[:, 0], hdot[:, 1]).max()) if n else 0.0
+    speed = np.hypot(hdot[:, 0], hdot[:, 1])
+    # RK4 steps well inside its stability limit (|h'| / d * step <= 0.5), set per sample
+    need = np.maximum(speed[:-1], speed[1:]) * np.diff(t) / d / 0.5 if n > 1 else np.zeros(0)
+    if need.size and float(need.max()) > _MAX_SUBSTEPS:
+        return None
+    subs = np.maximum(1, np.ceil(need)).astype(int).tolist()
 
     def rate(x: float, y: float, th: float) -> float:
         return (-x * math.sin(th) + y * math.cos(th)) / d
@@ -220,7 +240,7 @@ def _hold_slot(
     th = heading0
     for k in range(n - 1):
         dt = float(t[k + 1] - t[k])
-        sub = max(1, math.ceil(speed * dt / d / 0.5))  # RK4 well inside its stability limit
+        sub = subs[k]
         h = dt / sub
         for j in range(sub):
             a0, a1 = j / sub, (j + 1) / sub
@@ -316,19 +336,23 @@ def check_feasibility(
             1.0 - kappa * c_rel[:, 1], kappa * c_rel[:, 0]
         )
         motion = np.unwrap(th_lead + th_rel - np.pi * backwards)
-        w = np.where(skip, 0.0, np.gradient(motion, t, edge_order=2))
-        if lk.kind == "l-psi":
+        w_rigid = np.gradient(motion, t, edge_order=2)
+        held = None
+        if lk.kind == "l-psi" and not backwards.any():
             # The turn rate that holds the slot exactly, from the ref's actual motion: the
             # rigid turn's rate of change of shape is a first-order picture of how a
             # formation follows a changing curvature, and overstates it far down a chain.
             l, psi = lk.desired
             heading0 = float(th_lead[0] + th_rel[0])
-            world[name] = _hold_slot(world[lk.refs[0]], l, psi, d, t, heading0)
-            w = np.where(skip | backwards, 0.0, world[name][3])
+            held = _hold_slot(world[lk.refs[0]], l, psi, d, t, heading0)
+        if held is not None:
+            world[name] = held
+            w = np.where(skip, 0.0, held[3])
         else:
             rot = np.stack([_unit(th_lead), _perp(th_lead)], axis=-1)  # columns: x, y axes
             c_world = lead_c + np.einsum("nij,nj->ni", rot, c_rel)
-            world[name] = (c_world, th_lead + th_rel, v, w)
+            world[name] = (c_world, th_lead + th_rel, v, w_rigid)
+            w = np.where(skip, 0.0, w_rigid)
         speed = np.abs(v)
 
         k = _first(speed > robot.v_max * (1 + _SLACK))

@@ -4,9 +4,9 @@
 #
 # The hand-point offset d equals the spacing l. Down a chain of l-psi links a follower's
 # heading answers its ref's with the gain |H(jw)|^2 = (v^2 + l^2 w^2) / (v^2 + d^2 w^2),
-# above 1 at every frequency when d < l and up to l/d: with d = 0.1 the wobble that the
-# lemniscate's changing curvature excites grows about 3.5 times per link and saturates the
-# turn rate from the 8th robot on. With d = l the gain is 1 and the column settles. The
+# above 1 at every nonzero frequency when d < l (|H| up to l/d): with d = 0.1 the wobble
+# that the lemniscate's changing curvature excites grows about 3.5 times per link and
+# saturates the turn rate from the 8th robot on. With d = l the gain is 1 and the column settles. The
 # robots' centres are then l + d = 1 m apart on a straight stretch.
 name: team-column-20
 description: "20-robot column (spacing 0.5 m) behind a leader on a 4 m lemniscate at 0.05 rad/s; one MPC per robot, safety radius 0.3 m"
