@@ -1,6 +1,6 @@
 """FormationMPC against do-mpc on the same closed loop, in one process and one run.
 
-    python benchmarks/bench_dompc.py [--out benchmarks/results/dompc.json] [--repeats 3]
+    python benchmarks/bench_dompc.py [--out benchmarks/results/dompc.json] [--repeats 7]
                                      [--steps N] [--scenarios paper-fig2 paper-fig7]
 
 Both controllers solve the paper's problem on ``paper-fig2`` (l-psi) and ``paper-fig7``
@@ -487,7 +487,7 @@ def markdown(report: dict[str, Any]) -> str:
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", type=Path, default=RESULTS / "dompc.json")
-    ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--repeats", type=int, default=7)
     ap.add_argument("--steps", type=int, default=None, help="steps per run (default: scenario)")
     ap.add_argument("--scenarios", nargs="+", default=list(SCENARIOS))
     ap.add_argument(
