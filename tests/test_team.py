@@ -65,6 +65,41 @@ def test_solving_order_within_a_step_does_not_matter():
         poses_a, poses_b = arc_step(poses_a, ua, 0.2), arc_step(poses_b, ub, 0.2)
 
 
+def _first_commands(order, f3_pose):
+    graph = wedge(3)
+    team = TeamMPC(
+        graph, ROBOT, MPCSettings(), avoidance=Avoidance(safety_radius=0.3), avoidance_order=order
+    )
+    poses = np.array([[-0.35, 0.35, 0.0], [-0.35, -0.35, 0.0], f3_pose])
+    u, _ = team.step(0.0, poses, Line(start=(0.0, 0.0), heading=0.0, speed=0.3))
+    return u
+
+
+def test_priority_avoidance_gives_way_to_earlier_robots_only():
+    # f3 follows f1. Moved from its slot (0.7 m behind f1) to 0.2 m beside f1, it is in
+    # f1's safety circle: with "priority" f1 does not react (the later robot gives way) and
+    # f3 does; with "mutual" both react.
+    far, near = [-0.85, 0.85, 0.0], [-0.35, 0.55, 0.0]
+    prio_far, prio_near = _first_commands("priority", far), _first_commands("priority", near)
+    assert np.array_equal(prio_far[:2], prio_near[:2])  # f1, f2 see no later robot
+    assert not np.allclose(prio_far[2], prio_near[2])
+    mutual_far, mutual_near = _first_commands("mutual", far), _first_commands("mutual", near)
+    assert not np.allclose(mutual_far[0], mutual_near[0])
+
+
+def test_avoidance_order_is_checked():
+    with pytest.raises(ValueError, match="avoidance_order: one of priority, mutual"):
+        TeamMPC(wedge(2), ROBOT, MPCSettings(), avoidance_order="nearest")
+    # the scenario schema offers the same choices
+    from typing import get_args
+
+    from formation_mpc.scenarios.schema import Scenario
+    from formation_mpc.team import AVOIDANCE_ORDERS
+
+    choices = get_args(get_args(Scenario.model_fields["avoidance_order"].annotation)[0])
+    assert choices == AVOIDANCE_ORDERS
+
+
 @pytest.mark.parametrize(
     ("links", "field"),
     [

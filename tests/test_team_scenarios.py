@@ -51,6 +51,31 @@ def test_obstacle_gap_no_robot_enters_and_the_formation_recovers(runs):
     assert err[after][:, ~ang].max() < L_TOL and err[after][:, ang].max() < PSI_TOL
 
 
+def _before_the_gap(res, t0=8.0, t1=18.0):
+    """Largest link error and largest spread of any robot's turn rate over [t0, t1)."""
+    win = (res.times >= t0) & (res.times < t1)
+    w = res.commands[win[:-1], :, 1]
+    return np.abs(res.errors[win]).max(), np.ptp(w, axis=0).max()
+
+
+def test_obstacle_gap_holds_the_wedge_still_before_the_gap(runs):
+    # Between the start transient and the gap the wedge drives straight: with the default
+    # avoidance order every link is exact and every turn rate constant (measured 2e-9 m and
+    # 0 rad/s). The bounds are the thresholds and a hundredth of a rad/s.
+    err, w_spread = _before_the_gap(run(runs, "team-obstacle-gap"))
+    assert err < L_TOL and w_spread < 0.01
+
+
+def test_mutual_avoidance_locks_a_follower_pair_in_a_cycle():
+    # Why "priority" is the default: when f3 and its follower f5 both avoid each other's
+    # published plans, each reacts to the other's last reaction, and the pair settles into
+    # a two-step cycle instead of the formation (measured 7.8 mm off, turn rate swinging
+    # 0.60 rad/s). Bounds at a tenth of those leave a wide margin on the claim.
+    sc = load_scenario("team-obstacle-gap").replace(avoidance_order="mutual", duration=18.0)
+    err, w_spread = _before_the_gap(simulate(sc))
+    assert err > 7.8e-4 and w_spread > 0.06
+
+
 def test_team_paper_fig2_is_the_paper_run(runs):
     team = run(runs, "team-paper-fig2")
     paper = simulate(load_scenario("paper-fig2"))

@@ -215,9 +215,10 @@ def test_team_with_links_round_trips() -> None:
     np.testing.assert_allclose(s.desired, [0.5, 3 * PI / 4, 0.5, -3 * PI / 4, 0.6, 0.6])
     np.testing.assert_array_equal(s.initial_poses, [[-1, 0.5, 0], [-1, -0.5, 0], [-1.6, 0, 0]])
     assert (s.safety_radius, s.avoidance_weight) == (0.2, 50.0)
+    assert s.avoidance_order == "priority"  # the default, filled in for teams
     np.testing.assert_array_equal(s.obstacles_array(), [[3, 2, 0.5]])
     out = s.to_dict()
-    assert list(out)[:9] == [
+    assert list(out)[:10] == [
         "name",
         "description",
         "model",
@@ -227,6 +228,7 @@ def test_team_with_links_round_trips() -> None:
         "followers",
         "safety_radius",
         "avoidance_weight",
+        "avoidance_order",
     ]
     assert out["followers"][0] == {
         "name": "a",
@@ -243,6 +245,8 @@ def test_team_with_links_round_trips() -> None:
     }
     assert "formation" not in out and "pattern" not in out
     assert load_scenario_text(s.to_yaml()) == s
+    mutual = s.replace(avoidance_order="mutual")
+    assert mutual.avoidance_order == "mutual" and load_scenario_text(mutual.to_yaml()) == mutual
     assert s.replace({"followers[2].l": [0.7, 0.6]}).team_graph().link("c").desired == (0.7, 0.6)
 
 
@@ -251,7 +255,9 @@ def test_other_models_keep_their_shape() -> None:
     assert not s.is_team and s.safety_radius is None and s.pattern is None
     assert s.obstacles_array().shape == (0, 3)
     out = s.to_dict()
-    assert not {"safety_radius", "avoidance_weight", "obstacles", "pattern"} & set(out)
+    assert s.avoidance_order is None
+    keys = {"safety_radius", "avoidance_weight", "avoidance_order", "obstacles", "pattern"}
+    assert not keys & set(out)
     assert out["followers"] == [
         {"name": "j", "pose": [0.8, -0.4, PI / 2]},
         {"name": "k", "pose": [0.8, -0.8, PI / 2]},
@@ -444,6 +450,7 @@ def test_bad_team_followers(followers: list[Any], field: str, fragment: str) -> 
         ({"safety_radius": 0}, "safety_radius", "must be > 0 m"),
         ({"safety_radius": 0.7}, "safety_radius", "collision avoidance would fight"),
         ({"avoidance_weight": -1}, "avoidance_weight", "must be > 0"),
+        ({"avoidance_order": "nearest"}, "avoidance_order", "'priority' or 'mutual'"),
         (
             {"mpc": {**MPC, "P": [0.5, 0.5, 0.5]}},
             "mpc.P",
@@ -468,6 +475,7 @@ def test_bad_pattern_and_followers_are_both_reported() -> None:
     [
         ("safety_radius", 0.3),
         ("avoidance_weight", 10),
+        ("avoidance_order", "mutual"),
         ("obstacles", [{"center": [0, 3], "radius": 0.5}]),
         ("pattern", {"type": "wedge", "n": 3, "spacing": 0.5}),
     ],
@@ -530,6 +538,7 @@ _KEYS = [
     "radius",
     "safety_radius",
     "avoidance_weight",
+    "avoidance_order",
     "formation",
     "model",
     "name",

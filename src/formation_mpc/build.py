@@ -69,6 +69,7 @@ def build_team_controller(scenario: Any, kind: str = "mpc", **overrides: Any) ->
         build_settings(scenario, **overrides),
         avoidance=avoidance,
         obstacles=obstacles,
+        avoidance_order=str(getattr(scenario, "avoidance_order", None) or "priority"),
     )
 
 

@@ -31,6 +31,7 @@ carries its own link, and ``formation`` is not used (the desired values sit on t
       - {name: c, pose: [-1.6, 0, 0], leaders: [a, b], l: [0.6, 0.6]}       # l-l link
     safety_radius: 0.3      # optional (m): collision avoidance between robots' centres
     avoidance_weight: 1000  # optional, > 0; default 1000
+    avoidance_order: priority  # optional: priority (default) | mutual
     obstacles:              # optional: circles the robots keep out of
       - {center: [0, 1.3], radius: 0.6}
     mpc: {..., P: [0.5, 0.5], S: [1, 1], K: [0.8, 0.8]}   # 2 weights, alike for every link
@@ -112,6 +113,7 @@ if TYPE_CHECKING:
     from formation_mpc.team.graph import FormationGraph, Link
 
 __all__ = [
+    "DEFAULT_AVOIDANCE_ORDER",
     "DEFAULT_AVOIDANCE_WEIGHT",
     "FOLLOWER_ROLES",
     "LEADER_MODELS",
@@ -1466,6 +1468,9 @@ def _pattern_start_poses(pattern: PatternConfig, d: float, leader: Leader) -> ND
 #: Weight of the soft collision-avoidance penalty when a team scenario gives none.
 DEFAULT_AVOIDANCE_WEIGHT = 1000.0
 
+#: Whom a follower keeps clear of when a team scenario does not say (see ``Scenario``).
+DEFAULT_AVOIDANCE_ORDER = "priority"
+
 
 def _duplicate_names(followers: tuple[FollowerConfig, ...]) -> list[tuple[str, str]]:
     seen: dict[str, int] = {}
@@ -1596,6 +1601,9 @@ class Scenario(_Section):
             enables collision avoidance. ``None`` (default): no avoidance.
         avoidance_weight: (team) Weight of the soft avoidance penalty, > 0; default 1000
             (filled in for team scenarios, ``None`` for the others).
+        avoidance_order: (team) Whom a follower keeps clear of: ``"priority"`` (default;
+            the followers listed before it, so that one robot of each pair gives way) or
+            ``"mutual"`` (the nearest others, whoever they are); ``None`` for the others.
         obstacles: (team) Circular obstacles; default none (``()`` for team scenarios,
             ``None`` for the others).
         pattern: (team) A named pattern, in place of ``followers``; else ``None``.
@@ -1615,6 +1623,9 @@ class Scenario(_Section):
     leader: LeaderConfig
     safety_radius: Metres | None = Field(default=None, validate_default=True)
     avoidance_weight: PositiveNumber | None = Field(default=None, validate_default=True)
+    avoidance_order: Literal["priority", "mutual"] | None = Field(
+        default=None, validate_default=True
+    )
     obstacles: Annotated[tuple[ObstacleConfig, ...] | None, BeforeValidator(_sequence_or_none)] = (
         Field(default=None, validate_default=True)
     )
@@ -1648,13 +1659,15 @@ class Scenario(_Section):
             raise _problems([("", message.removeprefix("leader: "))]) from None
         return leader
 
-    @field_validator("safety_radius", "avoidance_weight", "obstacles")
+    @field_validator("safety_radius", "avoidance_weight", "avoidance_order", "obstacles")
     @classmethod
     def _team_only(cls, value: Any, info: ValidationInfo) -> Any:
         model = info.data.get("model")
         if model == TEAM_MODEL:
             if info.field_name == "avoidance_weight" and value is None:
                 return DEFAULT_AVOIDANCE_WEIGHT
+            if info.field_name == "avoidance_order" and value is None:
+                return DEFAULT_AVOIDANCE_ORDER
             if info.field_name == "obstacles" and value is None:
                 return ()
             return value
@@ -2091,13 +2104,21 @@ class Scenario(_Section):
 
         Formation keys the model does not use are left out, and so is ``disturbances`` when
         it is the default (none), so that undisturbed scenarios resolve as before; so are the
-        team keys (``safety_radius``, ``avoidance_weight``, ``obstacles``, ``pattern``, the
+        team keys (``safety_radius``, ``avoidance_weight``, ``avoidance_order``,
+        ``obstacles``, ``pattern``, the
         followers' links) where they do not apply. A pattern scenario resolves to its
         pattern, not to the links it expands to. The result validates back into an equal
         scenario.
         """
         doc: dict[str, Any] = _plain(self.model_dump())
-        for key in ("safety_radius", "avoidance_weight", "obstacles", "pattern", "formation"):
+        for key in (
+            "safety_radius",
+            "avoidance_weight",
+            "avoidance_order",
+            "obstacles",
+            "pattern",
+            "formation",
+        ):
             if doc[key] is None:
                 del doc[key]
         if doc.get("followers") is None:
@@ -2146,7 +2167,14 @@ class Scenario(_Section):
         return validate_scenario(doc, source=f"{self.name} (replaced {', '.join(items)})")
 
 
-_TEAM_KEYS = ("pattern", "followers", "safety_radius", "avoidance_weight", "obstacles")
+_TEAM_KEYS = (
+    "pattern",
+    "followers",
+    "safety_radius",
+    "avoidance_weight",
+    "avoidance_order",
+    "obstacles",
+)
 
 
 def _follower_dict(follower: dict[str, Any]) -> dict[str, Any]:

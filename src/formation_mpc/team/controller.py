@@ -24,7 +24,10 @@ from formation_mpc.mpc.sqp import make_solver
 from formation_mpc.robot import RobotSpec, arc_step
 from formation_mpc.team.graph import LEADER, FormationGraph
 
-__all__ = ["TeamMPC", "TeamStepInfo", "plan_track"]
+__all__ = ["AVOIDANCE_ORDERS", "TeamMPC", "TeamStepInfo", "plan_track"]
+
+#: Values of ``TeamMPC(avoidance_order=...)`` (and of a team scenario's ``avoidance_order``).
+AVOIDANCE_ORDERS = ("priority", "mutual")
 
 
 def plan_track(
@@ -99,6 +102,11 @@ class TeamMPC:
         avoidance: Collision-avoidance settings, or ``None`` for none.
         obstacles: Circular obstacles ``(m, 3)`` as ``x, y, radius``.
         compile: Compile the problems to C (see :class:`FormationMPC`).
+        avoidance_order: Whom a follower keeps clear of: ``"priority"`` (default), the
+            followers listed before it (its refs always are), so that every pair of robots
+            has one robot that gives way and no two robots react to each other's plans;
+            ``"mutual"``, the nearest others, whoever they are. Each follower considers the
+            ``avoidance.n_neighbors`` nearest of them.
     """
 
     name = "team-mpc"
@@ -111,7 +119,13 @@ class TeamMPC:
         avoidance: Avoidance | None = None,
         obstacles: NDArray[np.float64] | None = None,
         compile: bool = True,
+        avoidance_order: str = "priority",
     ) -> None:
+        if avoidance_order not in AVOIDANCE_ORDERS:
+            raise ValueError(
+                f"avoidance_order: one of {', '.join(AVOIDANCE_ORDERS)}, got {avoidance_order!r}"
+            )
+        self.avoidance_order = avoidance_order
         self.graph = graph
         self.robot = robot
         self.settings = settings
@@ -209,13 +223,20 @@ class TeamMPC:
         index: dict[str, int],
         tracks: dict[str, LeaderTrack],
     ) -> NDArray[np.float64] | None:
-        """Predicted centres of the nearest other followers, ``(2N + 1, m, 2)``."""
+        """Predicted centres of the nearest followers to keep clear of, ``(2N + 1, m, 2)``.
+
+        ``None`` when there are none (without avoidance, or for the first follower with
+        ``avoidance_order="priority"``): the problem's neighbour slots are then parked far.
+        """
         av = self.avoidance
-        if av is None or av.n_neighbors == 0 or len(self.names) < 2:
-            return None
         i = index[name]
-        dist = np.hypot(*(poses[:, :2] - poses[i, :2]).T)
-        dist[i] = np.inf
-        count = min(av.n_neighbors, len(self.names) - 1)  # never itself
+        # "priority": only those listed before (names follow the graph's order)
+        others = i if self.avoidance_order == "priority" else len(self.names)
+        if av is None or av.n_neighbors == 0 or others == 0 or len(self.names) < 2:
+            return None
+        dist = np.hypot(*(poses[:others, :2] - poses[i, :2]).T)
+        if i < others:
+            dist[i] = np.inf  # never itself
+        count = min(av.n_neighbors, others - (1 if i < others else 0))
         nearest = [self.names[j] for j in np.argsort(dist, kind="stable")[:count]]
         return np.stack([tracks[n].poses[:, :2] for n in nearest], axis=1)
