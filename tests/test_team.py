@@ -65,11 +65,10 @@ def test_solving_order_within_a_step_does_not_matter():
         poses_a, poses_b = arc_step(poses_a, ua, 0.2), arc_step(poses_b, ub, 0.2)
 
 
-def _first_commands(order, f3_pose):
+def _first_commands(order, f3_pose, avoid=True):
     graph = wedge(3)
-    team = TeamMPC(
-        graph, ROBOT, MPCSettings(), avoidance=Avoidance(safety_radius=0.3), avoidance_order=order
-    )
+    avoidance = Avoidance(safety_radius=0.3) if avoid else None
+    team = TeamMPC(graph, ROBOT, MPCSettings(), avoidance=avoidance, avoidance_order=order)
     poses = np.array([[-0.35, 0.35, 0.0], [-0.35, -0.35, 0.0], f3_pose])
     u, _ = team.step(0.0, poses, Line(start=(0.0, 0.0), heading=0.0, speed=0.3))
     return u
@@ -78,13 +77,52 @@ def _first_commands(order, f3_pose):
 def test_priority_avoidance_gives_way_to_earlier_robots_only():
     # f3 follows f1. Moved from its slot (0.7 m behind f1) to 0.2 m beside f1, it is in
     # f1's safety circle: with "priority" f1 does not react (the later robot gives way) and
-    # f3 does; with "mutual" both react.
+    # f3 does; with "mutual" both react. (Measured: f3 drives off at 0.8 m/s with avoidance
+    # and stays at 0 m/s without; f1 from 0.007 to 0.8 m/s under "mutual".)
     far, near = [-0.85, 0.85, 0.0], [-0.35, 0.55, 0.0]
     prio_far, prio_near = _first_commands("priority", far), _first_commands("priority", near)
     assert np.array_equal(prio_far[:2], prio_near[:2])  # f1, f2 see no later robot
-    assert not np.allclose(prio_far[2], prio_near[2])
+    unaware = _first_commands("priority", near, avoid=False)
+    assert abs(prio_near[2, 0] - unaware[2, 0]) > 0.1  # f3 reacts to f1
     mutual_far, mutual_near = _first_commands("mutual", far), _first_commands("mutual", near)
-    assert not np.allclose(mutual_far[0], mutual_near[0])
+    assert abs(mutual_near[0, 0] - mutual_far[0, 0]) > 0.1  # f1 reacts to f3
+
+
+def _clear_of(graph, order, poses, n_neighbors=4):
+    team = TeamMPC(
+        graph,
+        ROBOT,
+        MPCSettings(),
+        avoidance=Avoidance(n_neighbors=n_neighbors),
+        avoidance_order=order,
+    )
+    return {n: team.keeps_clear_of(n, poses) for n in graph.names}
+
+
+def test_who_keeps_clear_of_whom():
+    graph = wedge(3)
+    poses = np.array([[-0.35, 0.35, 0.0], [-0.35, -0.35, 0.0], [-0.85, 0.85, 0.0]])
+    # nearest first: f3 is 0.7 m from f1, 1.39 m from f2
+    assert _clear_of(graph, "priority", poses) == {"f1": [], "f2": ["f1"], "f3": ["f1", "f2"]}
+    assert _clear_of(graph, "mutual", poses) == {
+        "f1": ["f2", "f3"],
+        "f2": ["f1", "f3"],
+        "f3": ["f1", "f2"],
+    }
+    assert _clear_of(graph, "mutual", poses, n_neighbors=1)["f3"] == ["f1"]
+    assert all(not v for v in _clear_of(graph, "mutual", poses, n_neighbors=0).values())
+    # Listed before the robot it follows, a follower still comes after it in the graph's
+    # order: "b" gives way to nobody, "a" to "b".
+    ahead = FormationGraph(
+        (
+            Link("a", ("b",), "l-psi", (0.5, np.pi)),
+            Link("b", ("leader",), "l-psi", (0.5, np.pi)),
+        )
+    )
+    two = np.array([[-1.2, 0.0, 0.0], [-0.6, 0.0, 0.0]])
+    assert _clear_of(ahead, "priority", two) == {"a": ["b"], "b": []}
+    no_avoidance = TeamMPC(ahead, ROBOT, MPCSettings())
+    assert no_avoidance.keeps_clear_of("a", two) == []
 
 
 def test_avoidance_order_is_checked():
@@ -139,6 +177,16 @@ def test_graph_order_puts_followers_after_their_leaders():
     )
     order = g.order
     assert order.index("c") > max(order.index("a"), order.index("b"))
+    # by depth, in the listed order within a depth
+    assert order == ("b", "a", "c")
+    g = FormationGraph(
+        (
+            Link("x", ("y",), "l-psi", (0.5, np.pi)),
+            Link("y", ("leader",), "l-psi", (0.5, np.pi)),
+            Link("z", ("leader",), "l-psi", (0.5, 2.0)),
+        )
+    )
+    assert g.order == ("y", "z", "x")
 
 
 def test_plan_track_matches_the_kinematics():

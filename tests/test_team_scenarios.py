@@ -52,28 +52,32 @@ def test_obstacle_gap_no_robot_enters_and_the_formation_recovers(runs):
 
 
 def _before_the_gap(res, t0=8.0, t1=18.0):
-    """Largest link error and largest spread of any robot's turn rate over [t0, t1)."""
+    """Largest distance error (m), angle error (rad) and spread of any robot's turn rate
+    (rad/s) over [t0, t1)."""
     win = (res.times >= t0) & (res.times < t1)
+    err = np.abs(res.errors[win])
+    ang = np.asarray(res.angle_states)
     w = res.commands[win[:-1], :, 1]
-    return np.abs(res.errors[win]).max(), np.ptp(w, axis=0).max()
+    return err[:, ~ang].max(), err[:, ang].max(), np.ptp(w, axis=0).max()
 
 
 def test_obstacle_gap_holds_the_wedge_still_before_the_gap(runs):
     # Between the start transient and the gap the wedge drives straight: with the default
-    # avoidance order every link is exact and every turn rate constant (measured 2e-9 m and
-    # 0 rad/s). The bounds are the thresholds and a hundredth of a rad/s.
-    err, w_spread = _before_the_gap(run(runs, "team-obstacle-gap"))
-    assert err < L_TOL and w_spread < 0.01
+    # avoidance order every link is exact and every turn rate constant (measured 2.2e-9 m,
+    # 4.5e-9 rad and a spread of 2.5e-6 rad/s). Bounds: 1e-6 m and rad, far below the
+    # thresholds and far above the solver's accuracy, and a hundredth of a rad/s.
+    l_err, psi_err, w_spread = _before_the_gap(run(runs, "team-obstacle-gap"))
+    assert l_err < 1e-6 and psi_err < 1e-6 and w_spread < 0.01
 
 
 def test_mutual_avoidance_locks_a_follower_pair_in_a_cycle():
     # Why "priority" is the default: when f3 and its follower f5 both avoid each other's
     # published plans, each reacts to the other's last reaction, and the pair settles into
-    # a two-step cycle instead of the formation (measured 7.8 mm off, turn rate swinging
-    # 0.60 rad/s). Bounds at a tenth of those leave a wide margin on the claim.
+    # a two-step cycle instead of the formation (measured 7.8 mm and 0.035 rad off, turn
+    # rate swinging 0.60 rad/s). Bounds at a tenth of those leave a wide margin on the claim.
     sc = load_scenario("team-obstacle-gap").replace(avoidance_order="mutual", duration=18.0)
-    err, w_spread = _before_the_gap(simulate(sc))
-    assert err > 7.8e-4 and w_spread > 0.06
+    l_err, psi_err, w_spread = _before_the_gap(simulate(sc))
+    assert l_err > 7.8e-4 and psi_err > 3.5e-3 and w_spread > 0.06
 
 
 def test_team_paper_fig2_is_the_paper_run(runs):

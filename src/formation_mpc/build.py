@@ -49,6 +49,7 @@ def build_settings(scenario: Any, **overrides: Any) -> MPCSettings:
 def build_team_controller(scenario: Any, kind: str = "mpc", **overrides: Any) -> Any:
     """One MPC per follower for a team scenario (``model: team``)."""
     from formation_mpc.mpc import Avoidance
+    from formation_mpc.scenarios.schema import DEFAULT_AVOIDANCE_ORDER
     from formation_mpc.team import TeamMPC
 
     if kind != "mpc":
@@ -69,7 +70,7 @@ def build_team_controller(scenario: Any, kind: str = "mpc", **overrides: Any) ->
         build_settings(scenario, **overrides),
         avoidance=avoidance,
         obstacles=obstacles,
-        avoidance_order=str(getattr(scenario, "avoidance_order", None) or "priority"),
+        avoidance_order=str(getattr(scenario, "avoidance_order", None) or DEFAULT_AVOIDANCE_ORDER),
     )
 
 

@@ -102,11 +102,11 @@ class TeamMPC:
         avoidance: Collision-avoidance settings, or ``None`` for none.
         obstacles: Circular obstacles ``(m, 3)`` as ``x, y, radius``.
         compile: Compile the problems to C (see :class:`FormationMPC`).
-        avoidance_order: Whom a follower keeps clear of: ``"priority"`` (default), the
-            followers listed before it (its refs always are), so that every pair of robots
-            has one robot that gives way and no two robots react to each other's plans;
-            ``"mutual"``, the nearest others, whoever they are. Each follower considers the
-            ``avoidance.n_neighbors`` nearest of them.
+        avoidance_order: Whom a follower keeps clear of (see :meth:`keeps_clear_of`):
+            ``"priority"`` (default), the followers ahead of it in the graph's order (its
+            refs always are), so that of two robots only the later one reacts to the
+            other and no two robots react to each other's plans; ``"mutual"``, the nearest
+            others, whoever they are.
     """
 
     name = "team-mpc"
@@ -127,6 +127,7 @@ class TeamMPC:
             )
         self.avoidance_order = avoidance_order
         self.graph = graph
+        self._order = graph.order  # the leader outwards: refs before their followers
         self.robot = robot
         self.settings = settings
         self.obstacles = (
@@ -136,6 +137,7 @@ class TeamMPC:
             raise ValueError("avoidance.n_obstacles: fewer slots than obstacles")
         self.avoidance = avoidance
         self.names = graph.names
+        self._index = {n: i for i, n in enumerate(self.names)}
         shared: dict[str, MPCProblem] = {}
         self.controllers: dict[str, FormationMPC] = {}
         for lk in graph.links:
@@ -207,7 +209,7 @@ class TeamMPC:
                     inputs=np.hstack([r.inputs for r in refs]),
                 )
             )
-            nb = self._neighbors(name, poses, index, tracks)
+            nb = self._neighbors(name, poses, tracks)
             u, step_info = self.controllers[name].step_with_track(
                 poses[index[name]][None, :], track, neighbors=nb, obstacles=self.obstacles
             )
@@ -216,27 +218,42 @@ class TeamMPC:
         info.solve_ms = (time.perf_counter() - t0) * 1e3
         return commands, info
 
-    def _neighbors(
-        self,
-        name: str,
-        poses: NDArray[np.float64],
-        index: dict[str, int],
-        tracks: dict[str, LeaderTrack],
-    ) -> NDArray[np.float64] | None:
-        """Predicted centres of the nearest followers to keep clear of, ``(2N + 1, m, 2)``.
+    def keeps_clear_of(self, name: str, poses: NDArray[np.float64]) -> list[str]:
+        """The followers whose plans ``name`` keeps clear of at these poses, nearest first.
 
-        ``None`` when there are none (without avoidance, or for the first follower with
-        ``avoidance_order="priority"``): the problem's neighbour slots are then parked far.
+        With ``avoidance_order="priority"`` the candidates are the followers ahead of
+        ``name`` in :attr:`FormationGraph.order` (by depth from the leader, a follower after
+        the robots it follows, in the listed order within a depth); with ``"mutual"`` all
+        others. Of those, the ``avoidance.n_neighbors`` nearest (centre to centre).
+
+        Args:
+            name: A follower.
+            poses: Measured poses of the followers, ``(n, 3)`` in :attr:`names` order.
         """
         av = self.avoidance
-        i = index[name]
-        # "priority": only those listed before (names follow the graph's order)
-        others = i if self.avoidance_order == "priority" else len(self.names)
-        if av is None or av.n_neighbors == 0 or others == 0 or len(self.names) < 2:
+        if av is None or av.n_neighbors == 0:
+            return []
+        poses = np.asarray(poses, dtype=float).reshape(len(self.names), 3)
+        if self.avoidance_order == "priority":
+            candidates = list(self._order[: self._order.index(name)])
+        else:
+            candidates = [n for n in self.names if n != name]
+        if not candidates:
+            return []
+        index = self._index
+        rows = [index[n] for n in candidates]
+        dist = np.hypot(*(poses[rows, :2] - poses[index[name], :2]).T)
+        nearest = np.argsort(dist, kind="stable")[: av.n_neighbors]
+        return [candidates[j] for j in nearest]
+
+    def _neighbors(
+        self, name: str, poses: NDArray[np.float64], tracks: dict[str, LeaderTrack]
+    ) -> NDArray[np.float64] | None:
+        """Predicted centres of :meth:`keeps_clear_of`'s robots, ``(2N + 1, m, 2)``.
+
+        ``None`` when there are none: the problem's neighbour slots are then parked far.
+        """
+        nearest = self.keeps_clear_of(name, poses)
+        if not nearest:
             return None
-        dist = np.hypot(*(poses[:others, :2] - poses[i, :2]).T)
-        if i < others:
-            dist[i] = np.inf  # never itself
-        count = min(av.n_neighbors, others - (1 if i < others else 0))
-        nearest = [self.names[j] for j in np.argsort(dist, kind="stable")[:count]]
         return np.stack([tracks[n].poses[:, :2] for n in nearest], axis=1)

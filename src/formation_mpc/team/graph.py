@@ -3,8 +3,9 @@
 Each follower has one link: an l-psi link to one robot (distance ``l`` and bearing ``psi``
 of its hand point in that robot's frame), or an l-l link to two robots (distances from their
 centres to its hand point). A followed robot is the virtual leader (named ``leader``) or
-another follower. The graph must order the followers so that each follows only robots
-before it: no cycles, no unknown names.
+another follower, listed before or after it. Every follower must lead back to the leader
+(no cycles) and follow known robots only; :attr:`FormationGraph.order` puts each follower
+after the robots it follows.
 """
 
 from __future__ import annotations
@@ -122,7 +123,11 @@ class FormationGraph:
 
     @property
     def order(self) -> tuple[str, ...]:
-        """Followers ordered so that each comes after the robots it follows."""
+        """Followers ordered so that each comes after the robots it follows.
+
+        By depth from the leader (a follower one deeper than the deepest robot it
+        follows), in the listed order within a depth.
+        """
         return self._topological()
 
     @property

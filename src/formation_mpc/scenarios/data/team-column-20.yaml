@@ -1,6 +1,6 @@
 # Twenty robots in single file (spacing 0.5 m) behind a leader on a figure eight (4 m
-# half-width): the column crosses its own path at the centre, where collision avoidance
-# (safety radius 0.3 m) has to let the head and the tail pass each other.
+# half-width): the column crosses its own path at the centre, where its robots pass at
+# least 0.9 m apart, so that collision avoidance (safety radius 0.3 m) never has to act.
 #
 # The hand-point offset d equals the spacing l. Down a chain of l-psi links a follower's
 # heading answers its ref's with the gain |H(jw)|^2 = (v^2 + l^2 w^2) / (v^2 + d^2 w^2),
