@@ -1602,8 +1602,9 @@ class Scenario(_Section):
         avoidance_weight: (team) Weight of the soft avoidance penalty, > 0; default 1000
             (filled in for team scenarios, ``None`` for the others).
         avoidance_order: (team) Whom a follower keeps clear of: ``"priority"`` (default;
-            the followers listed before it, so that one robot of each pair gives way) or
-            ``"mutual"`` (the nearest others, whoever they are); ``None`` for the others.
+            the followers ahead of it in the graph's order from the leader outwards, so
+            that of two robots only the later gives way) or ``"mutual"`` (the nearest
+            others, whoever they are); ``None`` for the others.
         obstacles: (team) Circular obstacles; default none (``()`` for team scenarios,
             ``None`` for the others).
         pattern: (team) A named pattern, in place of ``followers``; else ``None``.
@@ -2105,10 +2106,9 @@ class Scenario(_Section):
         Formation keys the model does not use are left out, and so is ``disturbances`` when
         it is the default (none), so that undisturbed scenarios resolve as before; so are the
         team keys (``safety_radius``, ``avoidance_weight``, ``avoidance_order``,
-        ``obstacles``, ``pattern``, the
-        followers' links) where they do not apply. A pattern scenario resolves to its
-        pattern, not to the links it expands to. The result validates back into an equal
-        scenario.
+        ``obstacles``, ``pattern``, the followers' links) where they do not apply. A pattern
+        scenario resolves to its pattern, not to the links it expands to. The result
+        validates back into an equal scenario.
         """
         doc: dict[str, Any] = _plain(self.model_dump())
         for key in (

@@ -127,7 +127,6 @@ class TeamMPC:
             )
         self.avoidance_order = avoidance_order
         self.graph = graph
-        self._order = graph.order  # the leader outwards: refs before their followers
         self.robot = robot
         self.settings = settings
         self.obstacles = (
@@ -138,6 +137,16 @@ class TeamMPC:
         self.avoidance = avoidance
         self.names = graph.names
         self._index = {n: i for i, n in enumerate(self.names)}
+        # Whom each follower may keep clear of, as rows of the poses (see keeps_clear_of).
+        order = graph.order  # the leader outwards: refs before their followers
+        self._candidates: dict[str, list[int]] = {
+            n: [
+                self._index[m]
+                for m in (order[: order.index(n)] if avoidance_order == "priority" else self.names)
+                if m != n
+            ]
+            for n in self.names
+        }
         shared: dict[str, MPCProblem] = {}
         self.controllers: dict[str, FormationMPC] = {}
         for lk in graph.links:
@@ -191,7 +200,7 @@ class TeamMPC:
         """
         t0 = time.perf_counter()
         poses = np.asarray(poses, dtype=float).reshape(len(self.names), 3)
-        index = {n: i for i, n in enumerate(self.names)}
+        index = self._index
         plans = self.published_plans()  # all published before anyone solves
         tracks = {n: plan_track(poses[index[n]], plans[n], self.dt, t) for n in self.names}
         tracks[LEADER] = leader.sample(t + np.arange(2 * self.N + 1) * self.dt / 2)
@@ -233,18 +242,13 @@ class TeamMPC:
         av = self.avoidance
         if av is None or av.n_neighbors == 0:
             return []
-        poses = np.asarray(poses, dtype=float).reshape(len(self.names), 3)
-        if self.avoidance_order == "priority":
-            candidates = list(self._order[: self._order.index(name)])
-        else:
-            candidates = [n for n in self.names if n != name]
-        if not candidates:
+        rows = self._candidates[name]
+        if not rows:
             return []
-        index = self._index
-        rows = [index[n] for n in candidates]
-        dist = np.hypot(*(poses[rows, :2] - poses[index[name], :2]).T)
+        poses = np.asarray(poses, dtype=float).reshape(len(self.names), 3)
+        dist = np.hypot(*(poses[rows, :2] - poses[self._index[name], :2]).T)
         nearest = np.argsort(dist, kind="stable")[: av.n_neighbors]
-        return [candidates[j] for j in nearest]
+        return [self.names[rows[j]] for j in nearest]
 
     def _neighbors(
         self, name: str, poses: NDArray[np.float64], tracks: dict[str, LeaderTrack]
