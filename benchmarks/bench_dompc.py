@@ -1,4 +1,4 @@
-"""FormationMPC against do-mpc on the same closed loop, in one process and one run.
+"""FormationMPC against do-mpc and acados on the same closed loop, in one process and one run.
 
     python benchmarks/bench_dompc.py [--out benchmarks/results/dompc.json] [--repeats 7]
                                      [--steps N] [--scenarios paper-fig2 paper-fig7]
@@ -17,6 +17,14 @@ formation_mpc's own ``model.error_fn`` called on the symbols, and do-mpc's defau
 convergence). IPOPT's printing is turned off (output only). do-mpc sums ``lterm`` at the
 start of each interval without a time factor, so the stage term is ``step * z'Pz`` (the
 rectangle rule of the integral our controller integrates with Simpson's rule).
+
+acados (when installed as :mod:`peer_acados` describes) states the same problem in its OCP
+template: discrete dynamics by the same exact arc, the same Simpson stage cost (nonlinear
+least squares on the errors at each interval's start, middle and end), the same terminal
+penalty and l1-softened terminal region, Gauss-Newton SQP capped at 5 iterations, HPIPM; see
+:mod:`peer_acados` for where it differs. Two rows: acados's QP defaults (partial condensing,
+HPIPM ``BALANCE``) and its fastest setting found here (full condensing, ``SPEED_ABS``).
+Without acados the rows are left out and the reason printed.
 
 do-mpc cannot impose the paper's terminal region at the last stage alone (its nonlinear
 constraints apply at every stage), so FormationMPC runs both with the region (its default,
@@ -50,6 +58,7 @@ from typing import Any
 
 import casadi as ca
 import numpy as np
+import peer_acados
 from _common import (
     RESULTS,
     TimedFormationMPC,
@@ -106,6 +115,20 @@ ROWS = (
         {"terminal_region": False},
     ),
     RowSpec("dompc_notr", "do-mpc (collocation + IPOPT), no terminal region", "do-mpc", False),
+    RowSpec(
+        "acados_5it_tr",
+        "acados, 5 it, HPIPM full condensing SPEED_ABS, region",
+        "acados",
+        True,
+        {"qp_solver": "FULL_CONDENSING_HPIPM", "hpipm_mode": "SPEED_ABS"},
+    ),
+    RowSpec(
+        "acados_5it_tr_defaults",
+        "acados, 5 it, HPIPM defaults (partial condensing, BALANCE), region",
+        "acados",
+        True,
+        {},
+    ),
     RowSpec(
         "ours_sqp200_tr",
         "FormationMPC SQP to convergence (200 it), region",
@@ -282,9 +305,39 @@ class DoMPCController:
 
 
 # ----------------------------------------------------------------------------- one run
-def build_row(spec: RowSpec, scenario: Any) -> tuple[Any, dict[str, Any]]:
-    """A fresh controller for ``spec`` and what its construction cost."""
+def build_row(
+    spec: RowSpec, scenario: Any, built: dict[tuple[str, str], Any] | None = None
+) -> tuple[Any, dict[str, Any]]:
+    """A fresh controller for ``spec`` and what its construction cost.
+
+    ``built`` keeps each acados solver's compiled code by (scenario, row), so that a repeat
+    makes a new solver from it, as ours loads its cached library.
+    """
     model = build_model(scenario)
+    if spec.kind == "acados":
+        built = {} if built is None else built
+        key = (scenario.name, spec.key)
+        first = key not in built
+        if first:
+            built[key] = peer_acados.AcadosController(
+                model,
+                scenario.robot_spec(),
+                scenario.mpc.horizon,
+                scenario.mpc.step,
+                tuple(scenario.mpc.P),
+                tuple(scenario.mpc.S),
+                terminal_region=spec.terminal_region,
+                **spec.overrides,
+            )
+            ctrl = built[key]
+        else:
+            ctrl = built[key].fresh()
+        return ctrl, {
+            "build_s": ctrl.setup_seconds,
+            "compile_s": ctrl.setup_seconds if first else 0.0,
+            "compiled": True,
+            "cached": not first,
+        }
     if spec.kind == "do-mpc":
         with contextlib.redirect_stdout(io.StringIO()):
             ctrl = DoMPCController(
@@ -315,11 +368,31 @@ def build_row(spec: RowSpec, scenario: Any) -> tuple[Any, dict[str, Any]]:
     }
 
 
-def run_once(spec: RowSpec, scenario: Any, n_steps: int) -> dict[str, Any]:
+@contextlib.contextmanager
+def _quiet_fd1() -> Any:
+    """Send what C code prints on file descriptor 1 to /dev/null (acados's SQP announces
+    every capped solve)."""
+    sys.stdout.flush()
+    saved = os.dup(1)
+    devnull = os.open(os.devnull, os.O_WRONLY)
+    try:
+        os.dup2(devnull, 1)
+        yield
+    finally:
+        os.dup2(saved, 1)
+        os.close(saved)
+        os.close(devnull)
+
+
+def run_once(
+    spec: RowSpec, scenario: Any, n_steps: int, built: dict[tuple[str, str], Any] | None = None
+) -> dict[str, Any]:
     """Build the controller, run the closed loop, and measure it."""
-    ctrl, build = build_row(spec, scenario)
+    ctrl, build = build_row(spec, scenario, built)
     step = scenario.mpc.step
-    result = simulate(scenario, ctrl, duration=n_steps * step)
+    quiet = _quiet_fd1() if spec.kind == "acados" else contextlib.nullcontext()
+    with quiet:
+        result = simulate(scenario, ctrl, duration=n_steps * step)
     times = ctrl.times
     out: dict[str, Any] = dict(step_stats(times))
     out.update(build)
@@ -330,14 +403,15 @@ def run_once(spec: RowSpec, scenario: Any, n_steps: int) -> dict[str, Any]:
     ms = np.asarray(times) * 1e3
     slow = np.argsort(ms)[::-1][:3]
     out["slowest_steps"] = [{"k": int(k), "t": float(k * step), "ms": float(ms[k])} for k in slow]
-    if spec.kind == "do-mpc":
-        statuses = [s["status"] for s in ctrl.stats]
+    if spec.kind in ("do-mpc", "acados"):
+        statuses = [str(s["status"]) for s in ctrl.stats]
         its = [s["iterations"] for s in ctrl.stats]
         out["failed_steps"] = [k for k, s in enumerate(ctrl.stats) if not s["success"]]
-        out["solver_ms_median"] = float(np.median(np.asarray(ctrl.solver_times) * 1e3))
-        out["overhead_ms_median"] = float(
-            np.median((np.asarray(times) - np.asarray(ctrl.solver_times)) * 1e3)
-        )
+        if spec.kind == "do-mpc":
+            out["solver_ms_median"] = float(np.median(np.asarray(ctrl.solver_times) * 1e3))
+            out["overhead_ms_median"] = float(
+                np.median((np.asarray(times) - np.asarray(ctrl.solver_times)) * 1e3)
+            )
         out["first_plan"] = None if ctrl.first_plan is None else ctrl.first_plan.tolist()
     else:
         statuses = [str(s) for s in result.diagnostics.get("status", [])]
@@ -413,7 +487,9 @@ def markdown(report: dict[str, Any]) -> str:
     m = report["machine"]
     lines.append(
         f"Machine: {m['cpu_model'] or m['processor']} ({m['machine']}, {m['cpu_count']} CPUs), "
-        f"Python {m['python']}, CasADi {m['casadi']}, do-mpc {m['do_mpc']}, {m['date_utc']}; "
+        f"Python {m['python']}, CasADi {m['casadi']}, do-mpc {m['do_mpc']}, "
+        f"acados {m.get('acados') or 'not run: ' + str(report.get('acados_missing'))}, "
+        f"{m['date_utc']}; "
         f"load average at start {m['loadavg_start']}, at end {m.get('loadavg_end')}; "
         f"code: commit {m['code']['commit'][:10]}, uncommitted src changes "
         f"{m['code']['src_changes_uncommitted'] or 'none'}."
@@ -452,6 +528,17 @@ def markdown(report: dict[str, Any]) -> str:
             ("vs FormationMPC 5 it, region (paper)", "vs_ours_5it_tr"),
         ):
             lines.append(f"| {label} | {fmt(r[key]['median'], 3)} | {fmt(r[key]['p95'], 3)} |")
+        acados_ratios = [(k, v) for k, v in r.items() if k.startswith("ours_vs_")]
+        if acados_ratios:
+            lines.append("")
+            lines.append(
+                "| ratio ours (5 it, region) / acados (median over runs of per-run ratios) "
+                "| median | p95 |"
+            )
+            lines.append("|---|---|---|")
+            for key, v in acados_ratios:
+                label = sc["rows"][key.removeprefix("ours_vs_")]["label"]
+                lines.append(f"| vs {label} | {fmt(v['median'], 3)} | {fmt(v['p95'], 3)} |")
         c = sc["cost_check"]
         lines.append("")
         lines.append("| closed-loop cost check | 5 it | converged | relative difference |")
@@ -500,11 +587,19 @@ def main(argv: list[str] | None = None) -> int:
     if args.repeats < 1:
         ap.error("--repeats must be >= 1")
 
-    machine = machine_info({"do_mpc": do_mpc.__version__})
+    acados_ok, acados_missing = peer_acados.available()
+    rows_run = tuple(spec for spec in ROWS if spec.kind != "acados" or acados_ok)
+    if not acados_ok:
+        print(f"acados rows left out: {acados_missing}", file=sys.stderr, flush=True)
+    versions = {"do_mpc": do_mpc.__version__}
+    if acados_ok:
+        versions["acados"] = f"comma-deps-acados {peer_acados.version()}"
+    machine = machine_info(versions)
     report: dict[str, Any] = {
         "benchmark": "bench_dompc",
         "machine": machine,
         "repeats": args.repeats,
+        "acados_missing": None if acados_ok else acados_missing,
         "policy": {
             "timer": "time.perf_counter around ctrl.step(...) / mpc.make_step(x0) only",
             "warm_up": "no steps dropped; the first (cold) step is included and also reported "
@@ -515,6 +610,11 @@ def main(argv: list[str] | None = None) -> int:
             "compile_cache": "user" if args.user_cache else "fresh temporary folder",
             "terminal_region": "do-mpc runs without the paper's terminal region (it cannot "
             "impose a constraint at the last stage only); FormationMPC runs with and without",
+            "acados_setup": "discrete exact-arc dynamics, NONLINEAR_LS Simpson stage cost, "
+            "terminal NONLINEAR_LS 1/2 z'Sz, terminal region h_e <= 0 l1-softened (penalty 10), "
+            "GAUSS_NEWTON, SQP FIXED_STEP capped at 5, HPIPM, Cython wrapper; generated and "
+            "compiled once per scenario and row (reported as compile_s of run 1), a new solver "
+            "from that code for every run",
             "do_mpc_setup": "continuous model, leader pose as tvp, lterm = step * z'Pz at "
             "interval starts, mterm = 1/2 z'Sz, rterm 0, defaults: collocation radau deg 2 "
             "ni 1, IPOPT (MUMPS) to convergence, printing off",
@@ -522,6 +622,7 @@ def main(argv: list[str] | None = None) -> int:
         "scenarios": {},
     }
     runs: dict[str, dict[str, list[dict[str, Any]]]] = {}
+    built: dict[tuple[str, str], Any] = {}
     t_all = time.perf_counter()
     with compile_cache(args.user_cache):
         scenarios = {name: load_scenario(name) for name in args.scenarios}
@@ -529,10 +630,10 @@ def main(argv: list[str] | None = None) -> int:
         report["steps"] = steps if len(set(steps.values())) > 1 else next(iter(steps.values()))
         for r in range(args.repeats):
             for name, sc in scenarios.items():
-                order = list(ROWS[r % len(ROWS) :] + ROWS[: r % len(ROWS)])
+                order = list(rows_run[r % len(rows_run) :] + rows_run[: r % len(rows_run)])
                 for spec in order:
                     t0 = time.perf_counter()
-                    res = run_once(spec, sc, steps[name])
+                    res = run_once(spec, sc, steps[name], built)
                     runs.setdefault(name, {}).setdefault(spec.key, []).append(res)
                     print(
                         f"[run {r + 1}/{args.repeats}] {name:11s} {spec.key:20s} "
@@ -550,7 +651,7 @@ def main(argv: list[str] | None = None) -> int:
         for name, sc in scenarios.items():
             model = build_model(sc)
             rows = {}
-            for spec in ROWS:
+            for spec in rows_run:
                 row = summarize(runs[name][spec.key])
                 row.update(
                     label=spec.label,
@@ -575,6 +676,24 @@ def main(argv: list[str] | None = None) -> int:
                     "median_runs": per_run["median"],
                     "p95_runs": per_run["p95"],
                 }
+            for spec in rows_run:
+                if spec.kind != "acados":
+                    continue
+                per_run = {
+                    q: [
+                        o[f"{q}_ms"] / a[f"{q}_ms"]
+                        for o, a in zip(
+                            runs[name]["ours_5it_tr"], runs[name][spec.key], strict=True
+                        )
+                    ]
+                    for q in ("median", "p95")
+                }
+                ratios[f"ours_vs_{spec.key}"] = {
+                    "median": float(np.median(per_run["median"])),
+                    "p95": float(np.median(per_run["p95"])),
+                    "median_runs": per_run["median"],
+                    "p95_runs": per_run["p95"],
+                }
 
             def check(label: str, a: str, b: str, rows: dict = rows) -> dict[str, Any]:
                 ca_, cb = rows[a]["closed_loop_cost"], rows[b]["closed_loop_cost"]
@@ -589,6 +708,11 @@ def main(argv: list[str] | None = None) -> int:
 
             cost_check = [
                 check("5 it vs SQP 200 it, region", "ours_5it_tr", "ours_sqp200_tr"),
+                *[
+                    check(f"{spec.label} vs our SQP 200 it, region", spec.key, "ours_sqp200_tr")
+                    for spec in rows_run
+                    if spec.kind == "acados"
+                ],
                 check("5 it vs SQP 200 it, no region", "ours_5it_notr", "ours_sqp200_notr"),
                 check("5 it vs IPOPT 200 it, region", "ours_5it_tr", "ours_ipopt200_tr"),
                 check("5 it vs IPOPT 200 it, no region", "ours_5it_notr", "ours_ipopt200_notr"),
@@ -599,8 +723,12 @@ def main(argv: list[str] | None = None) -> int:
                 ),
             ]
             # First-step plans: ours from a fresh controller, do-mpc from its first run.
-            first_plans = {"dompc_notr": np.asarray(runs[name]["dompc_notr"][0]["first_plan"])}
-            for spec in ROWS:
+            first_plans = {
+                spec.key: np.asarray(runs[name][spec.key][0]["first_plan"])
+                for spec in rows_run
+                if spec.kind in ("do-mpc", "acados")
+            }
+            for spec in rows_run:
                 if spec.kind != "ours":
                     continue
                 c = build_controller(sc, "mpc", model=model, **spec.overrides)
