@@ -368,29 +368,13 @@ def build_row(
     }
 
 
-@contextlib.contextmanager
-def _quiet_fd1() -> Any:
-    """Send what C code prints on file descriptor 1 to /dev/null (acados's SQP announces
-    every capped solve)."""
-    sys.stdout.flush()
-    saved = os.dup(1)
-    devnull = os.open(os.devnull, os.O_WRONLY)
-    try:
-        os.dup2(devnull, 1)
-        yield
-    finally:
-        os.dup2(saved, 1)
-        os.close(saved)
-        os.close(devnull)
-
-
 def run_once(
     spec: RowSpec, scenario: Any, n_steps: int, built: dict[tuple[str, str], Any] | None = None
 ) -> dict[str, Any]:
     """Build the controller, run the closed loop, and measure it."""
     ctrl, build = build_row(spec, scenario, built)
     step = scenario.mpc.step
-    quiet = _quiet_fd1() if spec.kind == "acados" else contextlib.nullcontext()
+    quiet = peer_acados.quiet_fd1() if spec.kind == "acados" else contextlib.nullcontext()
     with quiet:
         result = simulate(scenario, ctrl, duration=n_steps * step)
     times = ctrl.times

@@ -20,6 +20,11 @@ Two QP forms of the same SQP (``mpc.qp``, see :mod:`formation_mpc.mpc.shooting`)
   small interval function mapped over the horizon, solved by HPIPM. Both take the same
   step from the same plan, to the QP solvers' tolerances.
 
+* ``acados`` (when installed, see :mod:`peer_acados`): the same problem in acados's OCP
+  template, Gauss-Newton SQP capped at 5 iterations, HPIPM on the partially condensed QP
+  (``SPEED_ABS``), its Cython wrapper; generated and compiled once per point (its
+  ``compile s``), a new solver from that code for every run.
+
 Per point, the closed-loop cost of the capped runs is compared with the *converged* cost of
 that horizon: the same closed loop with ``--converged-iterations`` SQP iterations per step
 (structured form), i.e. the cost the 5-iteration cap approximates.
@@ -43,6 +48,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import peer_acados
 from _common import (
     RESULTS,
     TimedFormationMPC,
@@ -62,7 +68,7 @@ from formation_mpc.scenarios.simulation import simulate
 
 SCENARIOS = ("paper-fig2", "paper-fig7")
 NS = (10, 20, 30, 50, 70, 100)
-MODES = ("dense", "structured")
+MODES = ("dense", "structured", "acados")
 
 
 def run_once(
@@ -106,6 +112,54 @@ def run_once(
     return out
 
 
+def run_acados(
+    scenario: Any, N: int, n_steps: int, built: dict[tuple[str, int], Any]
+) -> dict[str, Any]:
+    """acados's capped SQP on the same closed loop (built once per point, then new solvers)."""
+    step = float(scenario.mpc.step)
+    key = (scenario.name, N)
+    first = key not in built
+    if first:
+        built[key] = peer_acados.AcadosController(
+            build_model(scenario),
+            scenario.robot_spec(),
+            N * step,
+            step,
+            tuple(scenario.mpc.P),
+            tuple(scenario.mpc.S),
+            qp_solver="PARTIAL_CONDENSING_HPIPM",
+            hpipm_mode="SPEED_ABS",
+        )
+        ctrl = built[key]
+    else:
+        ctrl = built[key].fresh()
+    with peer_acados.quiet_fd1():
+        result = simulate(scenario, ctrl, duration=n_steps * step)
+    out: dict[str, Any] = dict(step_stats(ctrl.times))
+    ms = np.asarray(ctrl.times) * 1e3
+    statuses = np.asarray([str(s["status"]) for s in ctrl.stats], dtype=str)
+    vals, counts = np.unique(statuses, return_counts=True)
+    out.update(
+        settings={"acados": peer_acados.version(), "qp_solver": "PARTIAL_CONDENSING_HPIPM"},
+        qp_form="acados",
+        build_s=ctrl.setup_seconds,
+        compile_s=ctrl.setup_seconds if first else 0.0,
+        compiled=True,
+        cached=not first,
+        compile_reason="",
+        closed_loop_cost=closed_loop_cost(result),
+        final_error_max_abs=float(np.max(np.abs(result.errors[-1]))),
+        run_status=result.status,
+        run_reason=result.reason,
+        slowest_steps=[
+            {"k": int(k), "t": float(k * step), "ms": float(ms[k])}
+            for k in np.argsort(ms)[::-1][:3]
+        ],
+        solver_status={str(v): int(c) for v, c in zip(vals, counts, strict=True)},
+    )
+    return out
+
+
 def markdown(report: dict[str, Any]) -> str:
     m = report["machine"]
     lines = [
@@ -118,7 +172,8 @@ def markdown(report: dict[str, Any]) -> str:
         f"{report['steps']} closed-loop steps per run, {report['repeats']} runs; medians over "
         "runs. 'compile s' is the cold C compile of the first construction; 'build s' the "
         "construction time once the library is cached (median of runs 2..). 'vs linear': "
-        "the median against the structured form's N = 10 median scaled by N / 10. 'cost vs "
+        "the median against the structured form's N = 10 median scaled by N / 10 (acados: "
+        "against its own N = 10). 'cost vs "
         f"converged': the closed-loop cost against that of {report['converged_iterations']} "
         "iterations per step at the same horizon. Dense is not run beyond "
         f"N = {report['dense_max_n']} (a point would take well over a minute).",
@@ -147,7 +202,7 @@ def plot(report: dict[str, Any], path: Path) -> None:
     fig = Figure(figsize=(13, 4.4), layout="constrained")
     ax_t, ax_c, ax_b = fig.subplots(1, 3)
     colours = {"paper-fig2": "tab:blue", "paper-fig7": "tab:red"}
-    styles = {"dense": ("--", "s"), "structured": ("-", "o")}
+    styles = {"dense": ("--", "s"), "structured": ("-", "o"), "acados": ("-.", "^")}
     for sc in report["scenarios"]:
         c = colours.get(sc)
         for mode in MODES:
@@ -183,7 +238,7 @@ def plot(report: dict[str, Any], path: Path) -> None:
     ax_t.set_xscale("log")
     ax_t.set_yscale("log")
     ax_t.set_xlabel("horizon intervals N = T / delta (step 0.2 s)")
-    ax_t.set_ylabel("median time per FormationMPC.step (ms)")
+    ax_t.set_ylabel("median time per controller step (ms)")
     ax_t.set_title("Per-step time, 5 SQP iterations (band: linear to 1.2x)")
     ax_t.grid(True, which="both", alpha=0.3)
     ax_t.legend(fontsize=6.5, loc="upper left")
@@ -225,11 +280,20 @@ def main(argv: list[str] | None = None) -> int:
         action="store_true",
         help="use formation_mpc's usual compile cache instead of a fresh one",
     )
+    ap.add_argument("--no-acados", action="store_true", help="leave the acados rows out")
     args = ap.parse_args(argv)
+    acados_ok, acados_missing = peer_acados.available()
+    if args.no_acados:
+        acados_ok, acados_missing = False, "--no-acados"
+    if not acados_ok:
+        print(f"acados rows left out: {acados_missing}", file=sys.stderr, flush=True)
 
     report: dict[str, Any] = {
         "benchmark": "bench_horizon",
-        "machine": machine_info(),
+        "machine": machine_info(
+            {"acados": f"comma-deps-acados {peer_acados.version()}"} if acados_ok else None
+        ),
+        "acados_missing": None if acados_ok else acados_missing,
         "repeats": args.repeats,
         "steps": args.steps,
         "ns": args.ns,
@@ -255,13 +319,19 @@ def main(argv: list[str] | None = None) -> int:
             for name in args.scenarios
             for N in args.ns
             for mode in MODES
-            if mode == "structured" or N <= args.dense_max_n
+            if mode == "structured"
+            or (mode == "dense" and N <= args.dense_max_n)
+            or (mode == "acados" and acados_ok)
         ]
+        built: dict[tuple[str, int], Any] = {}
         runs: dict[tuple[str, int, str], list[dict[str, Any]]] = {}
         for r in range(args.repeats):
             for name, N, mode in plan:
                 t0 = time.perf_counter()
-                res = run_once(scenarios[name], N, mode, args.steps)
+                if mode == "acados":
+                    res = run_acados(scenarios[name], N, args.steps, built)
+                else:
+                    res = run_once(scenarios[name], N, mode, args.steps)
                 runs.setdefault((name, N, mode), []).append(res)
                 print(
                     f"[run {r + 1}/{args.repeats}] {name:11s} N={N:3d} {mode:10s} "
@@ -325,11 +395,17 @@ def main(argv: list[str] | None = None) -> int:
             report["rows"].append(row)
         for name in args.scenarios:
             base = [r for r in report["rows"] if r["scenario"] == name and r["qp"] == "structured"]
-            if base:
-                n0, t0 = base[0]["N"], base[0]["median_ms"]
-                for r in report["rows"]:
-                    if r["scenario"] == name:
-                        r["vs_linear"] = r["median_ms"] / (t0 * r["N"] / n0)
+            # acados against its own shortest horizon, our two forms against the structured one.
+            peer = [r for r in report["rows"] if r["scenario"] == name and r["qp"] == "acados"]
+            for ref_rows, own in (
+                (base, lambda r: r["qp"] != "acados"),
+                (peer, lambda r: r["qp"] == "acados"),
+            ):
+                if ref_rows:
+                    n0, t0 = ref_rows[0]["N"], ref_rows[0]["median_ms"]
+                    for r in report["rows"]:
+                        if r["scenario"] == name and own(r):
+                            r["vs_linear"] = r["median_ms"] / (t0 * r["N"] / n0)
     report["machine"]["loadavg_end"] = list(os.getloadavg())
     report["machine"]["code_end"] = code_state()
     report["wall_s"] = time.perf_counter() - t_all

@@ -43,6 +43,7 @@ import os
 import sys
 import tempfile
 import time
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -81,6 +82,25 @@ def _import_acados() -> Any:
     if bindir not in os.environ.get("PATH", "").split(os.pathsep):
         os.environ["PATH"] = bindir + os.pathsep + os.environ.get("PATH", "")
     return at
+
+
+@contextlib.contextmanager
+def quiet_fd1() -> Iterator[None]:
+    """Send what C code prints on file descriptor 1 to /dev/null while it runs.
+
+    acados's SQP prints a line on every solve that reaches its iteration cap, whatever its
+    print level. Used around whole closed loops, outside the timed calls.
+    """
+    sys.stdout.flush()
+    saved = os.dup(1)
+    devnull = os.open(os.devnull, os.O_WRONLY)
+    try:
+        os.dup2(devnull, 1)
+        yield
+    finally:
+        os.dup2(saved, 1)
+        os.close(saved)
+        os.close(devnull)
 
 
 def _source_tree(root: Path, install: Path, template: Path) -> Path:
@@ -342,12 +362,16 @@ class AcadosController:
         self.times.append(time.perf_counter() - t0)
         iterations = int(self.solver.get_stats("sqp_iter"))
         self.stats.append(
-            {"status": int(status), "success": status in (0, 2), "iterations": iterations}
+            {
+                "status": _STATUS.get(int(status), str(status)),
+                "success": status in (0, 2),
+                "iterations": iterations,
+            }
         )
         if self.first_plan is None:
             self.first_plan = self.plan()
         return np.asarray(u0, dtype=float).reshape(self.nf, 2), {
-            "status": _STATUS.get(int(status), str(status)),
+            "status": self.stats[-1]["status"],
             "iterations": iterations,
         }
 
