@@ -54,7 +54,13 @@ from formation_mpc.mpc.certificate import (
     StepCertificate,
     certify_step,
 )
-from formation_mpc.mpc.problem import IN_REGION_TOL, Avoidance, MPCProblem, MPCSettings
+from formation_mpc.mpc.problem import (
+    GUESS_LAWS,
+    IN_REGION_TOL,
+    Avoidance,
+    MPCProblem,
+    MPCSettings,
+)
 from formation_mpc.mpc.sqp import GaussNewtonSQP, SolveResult, make_solver
 
 __all__ = [
@@ -168,11 +174,11 @@ class FormationMPC:
         problem: A problem built for another controller of the same model kind and
             settings, to share (the desired pattern is a parameter, so robots of one kind
             share one compiled problem); ``compile`` and ``avoidance`` are then ignored.
-        guess_law: The law that fills the last interval of the constructed plan (eq. 13):
-            ``"paper"`` (default), the terminal controller ``G^-1 K z``; ``"feedforward"``,
-            ``G^-1 (F u_ref + K z)`` (the published plan's), which holds ``z = 0`` where the
-            paper's law stops the robot and lets the leader carry the state out of the
-            terminal region. For studies of the certificate; the paper's algorithm is
+        guess_law: Overrides ``settings.guess_law``, the law that fills the last interval
+            of the constructed plan (eq. 13): ``"paper"``, the terminal controller
+            ``G^-1 K z``; ``"feedforward"``, ``G^-1 (F u_ref + K z)`` (the published plan's),
+            which holds ``z = 0`` where the paper's law stops the robot and lets the leader
+            carry the state out of the terminal region. The paper's algorithm is
             ``"paper"``.
 
     Raises:
@@ -190,9 +196,11 @@ class FormationMPC:
         compile: bool = True,
         avoidance: Avoidance | None = None,
         problem: MPCProblem | None = None,
-        guess_law: str = "paper",
+        guess_law: str | None = None,
     ) -> None:
-        if guess_law not in ("paper", "feedforward"):
+        if guess_law is None:
+            guess_law = settings.guess_law
+        if guess_law not in GUESS_LAWS:
             raise ConfigurationError(
                 "guess_law", f"must be 'paper' or 'feedforward', got {guess_law!r}"
             )

@@ -35,10 +35,20 @@ from formation_mpc.mpc.codegen import CompileInfo, compile_functions
 from formation_mpc.mpc.fastcall import NumericFunction
 from formation_mpc.mpc.shooting import ShootingQP
 
-__all__ = ["DENSE_MAX_INPUTS", "IN_REGION_TOL", "QP_FORMS", "MPCProblem", "MPCSettings"]
+__all__ = [
+    "DENSE_MAX_INPUTS",
+    "GUESS_LAWS",
+    "IN_REGION_TOL",
+    "QP_FORMS",
+    "MPCProblem",
+    "MPCSettings",
+]
 
 #: Terminal-region values up to this count as inside (the QP's tolerance is 1e-10).
 IN_REGION_TOL = 1e-6
+
+#: Values of :attr:`MPCSettings.guess_law`.
+GUESS_LAWS = ("paper", "feedforward")
 
 #: Values of :attr:`MPCSettings.qp`.
 QP_FORMS = ("auto", "dense", "structured")
@@ -105,6 +115,15 @@ class MPCSettings:
             :data:`DENSE_MAX_INPUTS` inputs over the horizon (l-psi: 30 intervals, l-l:
             15), structured beyond. Both take the same
             steps (up to the QP solvers' tolerances); the paper's horizon (N = 10) is dense.
+        guess_law: The law that fills the last interval of the constructed plan (eq. 13)
+            that the next step starts from: ``"paper"`` (default), the terminal controller
+            ``G^-1 K z``; ``"feedforward"``, ``G^-1 (F u_ref + K z)``, which holds the
+            pattern where the paper's law stops the robot for that interval. With the
+            iteration cap and long horizons the paper's law leaves the shifted plan outside
+            the terminal region, so that a ``warm_start="best"`` step restarts from the
+            roll-out and the iterations never build on each other; the feed-forward tail
+            keeps them building (``benchmarks/bench_horizon.py``). The terminal controller
+            still never drives a robot.
     """
 
     horizon: float = 2.0
@@ -120,6 +139,7 @@ class MPCSettings:
     input_delay: int = 0
     rate_weight: tuple[float, float] = (0.0, 0.0)
     qp: str = "auto"
+    guess_law: str = "paper"
 
     #: Most prediction intervals a horizon may hold; more is surely a typo.
     max_intervals = 10_000
@@ -170,6 +190,11 @@ class MPCSettings:
         if self.qp not in QP_FORMS:
             raise ConfigurationError(
                 "mpc.qp", f"must be one of {', '.join(QP_FORMS)}, got {self.qp!r}"
+            )
+        if self.guess_law not in GUESS_LAWS:
+            raise ConfigurationError(
+                "mpc.guess_law",
+                f"must be one of {', '.join(GUESS_LAWS)}, got {self.guess_law!r}",
             )
         if self.warm_start not in ("paper", "best"):
             raise ConfigurationError(

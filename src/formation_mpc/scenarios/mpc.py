@@ -51,6 +51,9 @@ Solver = Literal["sqp", "ipopt"]
 SOLVERS: tuple[str, ...] = get_args(Solver)
 #: Values of ``mpc.warm_start``.
 WarmStart = Literal["best", "paper"]
+
+#: Values of ``mpc.guess_law`` (see :attr:`MPCSettings.guess_law`).
+GuessLaw = Literal["paper", "feedforward"]
 #: Values of ``mpc.qp`` (see :attr:`MPCSettings.qp`).
 QpForm = Literal["auto", "dense", "structured"]
 
@@ -79,6 +82,9 @@ class MpcConfig(Section):
         qp: The SQP's QP form: ``"auto"`` (default: dense up to
             :data:`~formation_mpc.mpc.problem.DENSE_MAX_INPUTS` inputs over the horizon,
             structured beyond), ``"dense"`` or ``"structured"`` (see :attr:`MPCSettings.qp`).
+        guess_law: The law filling the last interval of the next step's first guess:
+            ``"paper"`` (default, eq. 13's terminal controller) or ``"feedforward"`` (see
+            :attr:`MPCSettings.guess_law`; for long horizons).
     """
 
     horizon: Number
@@ -99,6 +105,7 @@ class MpcConfig(Section):
     input_delay: StepDelay = 0
     rate_weight: Annotated[tuple[Number, Number], BeforeValidator(sequence)] = (0.0, 0.0)
     qp: QpForm = "auto"
+    guess_law: GuessLaw = "paper"
 
     @model_validator(mode="after")
     def _settings_build(self) -> MpcConfig:
@@ -147,6 +154,7 @@ class MpcConfig(Section):
             "input_delay": self.input_delay,
             "rate_weight": self.rate_weight,
             "qp": self.qp,
+            "guess_law": self.guess_law,
         }
         values.update(overrides)
         return MPCSettings(**values)

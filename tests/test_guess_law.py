@@ -1,0 +1,65 @@
+"""``mpc.guess_law``: which law fills the last interval of the next step's first guess.
+
+With the iteration cap and a long horizon, the paper's terminal controller stops the robot
+over the shifted plan's last interval, the plan leaves the terminal region, and a
+``warm_start: best`` step restarts from the feed-forward roll-out every time, so that the
+capped iterations never build on each other. The feed-forward tail keeps the shifted plan
+(``benchmarks/bench_horizon.py`` measures both against the converged closed loop).
+"""
+
+import pytest
+
+from formation_mpc.core.errors import ConfigurationError
+from formation_mpc.mpc import FormationMPC, MPCSettings
+from formation_mpc.results.metrics import closed_loop_cost
+from formation_mpc.scenarios import load_scenario
+from formation_mpc.scenarios.building import build_controller, build_model, build_settings
+from formation_mpc.scenarios.simulation import simulate
+
+
+def test_the_setting_is_checked_and_reaches_the_controller():
+    with pytest.raises(ConfigurationError, match=r"mpc\.guess_law"):
+        MPCSettings(guess_law="terminal")
+    sc = load_scenario("paper-fig2")
+    assert sc.mpc.guess_law == "paper"  # the paper's eq. 13 by default
+    ctrl = build_controller(sc, "mpc", guess_law="feedforward")
+    assert ctrl.settings.guess_law == ctrl.guess_law == "feedforward"
+    # The constructor's argument still overrides the setting (the certificate study's use).
+    model = build_model(sc)
+    other = FormationMPC(model, sc.robot_spec(), build_settings(sc), guess_law="feedforward")
+    assert other.guess_law == "feedforward"
+
+
+def test_a_scenario_file_names_the_law():
+    sc = load_scenario("paper-fig7")
+    doc = sc.model_dump()
+    doc["mpc"]["guess_law"] = "feedforward"
+    assert type(sc).model_validate(doc).mpc.settings().guess_law == "feedforward"
+    doc["mpc"]["guess_law"] = "terminal"
+    with pytest.raises(Exception, match="guess_law"):
+        type(sc).model_validate(doc)
+
+
+def test_the_shifted_plan_with_the_feedforward_tail_is_kept_at_a_long_horizon():
+    """l-l at N = 20, 60 steps: the capped loop lands on the converged closed-loop cost.
+
+    Measured: 0.178597 for the feed-forward tail and for 50 iterations a step, against
+    0.186051 (+4.2%) with the paper's tail, whose every step restarted from the roll-out.
+    """
+    sc = load_scenario("paper-fig7")
+    horizon = 20 * float(sc.mpc.step)
+    costs = {}
+    for key, overrides in (
+        ("paper", {}),
+        ("feedforward", {"guess_law": "feedforward"}),
+        ("converged", {"max_iterations": 50}),
+    ):
+        ctrl = build_controller(sc, "mpc", horizon=horizon, qp="structured", **overrides)
+        res = simulate(sc, ctrl, duration=60 * float(sc.mpc.step))
+        assert res.status == "completed"
+        costs[key] = closed_loop_cost(res)
+    # The 5-iteration cap within 1% of the converged cost (the horizon study's target).
+    assert costs["feedforward"] == pytest.approx(costs["converged"], rel=1e-2)
+    # ... and the paper's tail, on the same loop, more than 1% above it: the reason for the
+    # setting (measured +4.2%).
+    assert costs["paper"] > 1.01 * costs["converged"]
