@@ -130,7 +130,7 @@ def test_results_do_not_depend_on_how_the_followers_are_split():
         with _team(k) as team:
             assert team.workers == k
             team.start()
-            assert len(team.worker_pids) == k
+            assert len(team.worker_pids) == k - 1  # this process steps a share too
             _assert_same(ref, _run(team))
 
 
@@ -244,7 +244,7 @@ def test_pool_calls_every_worker_and_stops_them_on_every_path():
 def test_a_team_s_workers_stop_when_it_is_collected():
     team = _team(2)
     _run(team, steps=1)
-    assert len(team.worker_pids) == 2
+    assert len(team.worker_pids) == 1
     pids = team.worker_pids
     del team
     gc.collect()
@@ -308,7 +308,7 @@ def test_a_team_whose_worker_died_starts_new_ones_after_reset():
     try:
         _run(team, steps=1)
         pids = team.worker_pids
-        os.kill(pids[1], signal.SIGKILL)
+        os.kill(pids[0], signal.SIGKILL)
         with pytest.raises(WorkerError):
             _run(team, steps=1)
         assert not any(_alive(p) for p in pids)
@@ -317,3 +317,59 @@ def test_a_team_whose_worker_died_starts_new_ones_after_reset():
         assert set(team.worker_pids).isdisjoint(pids)
     finally:
         team.close()
+
+
+def _same_info(a, b):
+    import dataclasses
+
+    for f in dataclasses.fields(a):
+        x, y = getattr(a, f.name), getattr(b, f.name)
+        if isinstance(x, np.ndarray):
+            assert x.dtype == y.dtype and np.array_equal(x, y, equal_nan=True), f.name
+        else:
+            assert type(x) is type(y) and repr(x) == repr(y), f.name
+
+
+def test_packed_diagnostics_unpack_to_the_same_values():
+    import pickle
+
+    from formation_mpc.control.parallel import pack_infos, unpack_infos
+    from formation_mpc.control.safety import SafetyOutcome
+
+    team = _team(1)
+    leader = Circle(radius=4.0, rate=0.1)
+    poses = _initial()
+    seen_safety = seen_cert = False
+    for k in range(6):
+        u, info = team.step(0.2 * k, poses, leader)
+        infos = list(info.per_robot.values())
+        if k == 2:  # one follower's arrays of another shape, and a certificate missing
+            infos[1].plan = infos[1].plan[:3]
+            infos[2].certificate = None
+        if k == 3:  # an outcome of the filter among the extras
+            x, y, th = poses[0]
+            ahead = team.safety.predict(
+                [[x + 0.35 * np.cos(th), y + 0.35 * np.sin(th), th]], [0, 0]
+            )
+            infos[0].extra["safety"] = team.safety.filter(poses[0], [0.8, 0.0], ahead, ["b"])[1]
+        back = unpack_infos(pickle.loads(pickle.dumps(pack_infos(infos))))
+        assert len(back) == len(infos)
+        for a, b in zip(infos, back, strict=True):
+            _same_info(a, b)
+        seen_safety |= any(isinstance(i.extra.get("safety"), SafetyOutcome) for i in back)
+        seen_cert |= any(i.certificate is not None for i in back)
+        poses = arc_step(poses, u, 0.2)
+    assert seen_cert and seen_safety
+    assert unpack_infos(pack_infos([])) == []
+
+
+def test_pool_submits_and_collects_apart():
+    with WorkerPool(_echo, [("a",), ("b",)]) as pool:
+        pool.submit("who", [(1,), (2,)])
+        assert [g[1] for g in pool.collect()] == [1, 2]
+        with pytest.raises(WorkerError, match="no call to collect"):
+            pool.collect()
+        pool.submit("who", [(3,), (4,)])
+        with pytest.raises(WorkerError, match="before the last one was collected"):
+            pool.submit("who", [(5,), (6,)])
+        assert pool.closed  # the answers due would have been taken for the next call's

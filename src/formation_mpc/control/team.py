@@ -27,7 +27,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from formation_mpc.control.parallel import ParallelTeam, split
+from formation_mpc.control.parallel import ParallelTeam, PartStep, split
 from formation_mpc.control.safety import SafetyFilter, SafetyOutcome
 from formation_mpc.control.solvers import follower_solver
 from formation_mpc.control.tracks import SharedStep, nearest_rows, plan_tracks
@@ -158,13 +158,15 @@ class TeamMPC:
             every obstacle's edge over the step, where that can be done (see
             :mod:`formation_mpc.control.safety` for what is guaranteed). The filter acts
             only when a command would come within that distance (plus its margin).
-        workers: Processes that :meth:`step` runs the followers in: ``1``, this one;
-            ``k > 1``, ``k`` worker processes, each owning a fixed share of the followers
-            (started at the first step, stopped by :meth:`close`); ``None`` (default),
-            one per usable core (at most two) from :data:`PARALLEL_MIN_FOLLOWERS`
-            followers on, else ``1``. The results are the same to the last bit whichever
-            it is. With workers, the followers' state lives in them: :attr:`controllers`
-            are not stepped by :meth:`step` (:meth:`step_follower` still uses them).
+        workers: Processes that :meth:`step` runs the followers in, each owning a fixed
+            share of them: ``1``, this one; ``k > 1``, this one and ``k - 1`` worker
+            processes, which step their shares while this one steps its own (started at
+            the first step, stopped by :meth:`close`); ``None`` (default), one per usable
+            core (at most two) from :data:`PARALLEL_MIN_FOLLOWERS` followers on, else
+            ``1``. The results are the same to the last bit whichever it is. With
+            workers, the state of the followers they own lives in them: those
+            :attr:`controllers` are not stepped by :meth:`step` (:meth:`step_follower`
+            still uses them).
         followers: Build controllers for these followers only (default: all), for a
             process that steps some of them (:meth:`step_part`).
 
@@ -360,7 +362,10 @@ class TeamMPC:
         if self.workers > 1:
             self.start()
             assert self._parallel is not None
-            commands, info.per_robot = self._parallel.step(t, poses, leader_track, plans, names)
+            local = functools.partial(self._step_share, self._parallel.parts[0])
+            commands, info.per_robot = self._parallel.step(
+                t, poses, leader_track, plans, names, local
+            )
         else:
             shared = SharedStep(t, poses, plans, self.names, self.dt)
             sent, infos = self._step_some(names, leader_track, shared)
@@ -393,9 +398,22 @@ class TeamMPC:
             ``(m, N, 2)`` of :attr:`followers`, in that order.
         """
         received = {n: plans[j] for j, n in enumerate(self.names) if arrived is None or arrived[j]}
-        shared = SharedStep(t, np.asarray(poses, dtype=float), received, self.names, self.dt)
-        commands, infos = self._step_some(self.followers, leader_track, shared)
-        published = [self.controllers[n].published[:, 0, :] for n in self.followers]
+        return self._step_share(
+            self.followers, t, np.asarray(poses, dtype=float), leader_track, received
+        )
+
+    def _step_share(
+        self,
+        names: Sequence[str],
+        t: float,
+        poses: NDArray[np.float64],
+        leader_track: LeaderTrack,
+        plans: Mapping[str, NDArray[np.float64]],
+    ) -> PartStep:
+        """These followers' commands, diagnostics and published plans (as :meth:`step_part`)."""
+        shared = SharedStep(t, poses, plans, self.names, self.dt)
+        commands, infos = self._step_some(names, leader_track, shared)
+        published = [self.controllers[n].published[:, 0, :] for n in names]
         return commands, infos, np.array(published).reshape(-1, self.N, 2)
 
     def step_follower(

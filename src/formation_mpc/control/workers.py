@@ -145,6 +145,7 @@ class WorkerPool:
         self._procs: list[subprocess.Popen[bytes]] = []
         self._conns: list[Connection] = []
         self._closed = False
+        self._pending = False  # a call submitted and not yet collected
         self._finalizer = weakref.finalize(self, _stop, self._procs, self._conns, STOP_TIMEOUT)
         self._finalizer.atexit = False  # the workers stop when their connection closes
         try:
@@ -185,6 +186,8 @@ class WorkerPool:
     ) -> list[Any]:
         """Call ``method`` on every worker's object (``args[i]`` for worker ``i``) at once.
 
+        :meth:`submit` then :meth:`collect`.
+
         Returns:
             The results, in the order of the parts.
 
@@ -194,17 +197,56 @@ class WorkerPool:
             Exception: The first exception a worker's method raised, as raised there, once
                 every worker has answered (the pool stays open).
         """
+        self.submit(method, args)
+        return self.collect(timeout)
+
+    def submit(self, method: str, args: Sequence[tuple[Any, ...]]) -> None:
+        """Start ``method`` on every worker's object (``args[i]`` for worker ``i``).
+
+        The workers run while the caller does something else; :meth:`collect` waits for
+        their answers, and must come before the next :meth:`submit`.
+
+        Raises:
+            WorkerError: The pool is closed, or a call is still due (the pool is then
+                closed: its answers would be taken for the next call's).
+        """
         if self._closed:
             raise WorkerError("the worker pool is closed")
-        received = False
+        if self._pending:
+            self.close()
+            raise WorkerError("a call was submitted before the last one was collected")
+        self._pending = True
+        sent = False
         try:
             for conn, a in zip(self._conns, args, strict=True):
                 conn.send((method, tuple(a)))
+            sent = True
+        finally:
+            if not sent:  # a worker failed, or an interrupt: replies still due are lost
+                self.close()
+
+    def collect(self, timeout: float | None = None) -> list[Any]:
+        """The answers to the last :meth:`submit`, in the order of the parts.
+
+        Raises:
+            WorkerError: Nothing was submitted, or a worker died or did not answer within
+                ``timeout`` s (default :data:`CALL_TIMEOUT`); the pool is then closed, as
+                after an interrupt.
+            Exception: The first exception a worker's method raised, as raised there, once
+                every worker has answered (the pool stays open).
+        """
+        if self._closed:
+            raise WorkerError("the worker pool is closed")
+        if not self._pending:
+            raise WorkerError("no call to collect")
+        received = False
+        try:
             replies = self._receive(CALL_TIMEOUT if timeout is None else timeout)
             received = True
         finally:
             if not received:  # a worker failed, or an interrupt: replies still due are lost
                 self.close()
+        self._pending = False
         return _unwrap(replies)
 
     def _receive(self, timeout: float) -> list[tuple[str, Any]]:
