@@ -10,7 +10,7 @@ import pytest
 from formation_mpc.control import workers
 from formation_mpc.control.parallel import split, stack_plans
 from formation_mpc.control.team import PARALLEL_MIN_FOLLOWERS, TeamMPC, plan_track
-from formation_mpc.control.tracks import nearest_rows, plan_tracks
+from formation_mpc.control.tracks import SharedStep, nearest_rows, nearest_rows_of_many, plan_tracks
 from formation_mpc.control.workers import WorkerError, WorkerPool
 from formation_mpc.core.errors import ConfigurationError
 from formation_mpc.core.robot import RobotSpec, arc_step
@@ -373,3 +373,36 @@ def test_pool_submits_and_collects_apart():
         with pytest.raises(WorkerError, match="before the last one was collected"):
             pool.submit("who", [(5,), (6,)])
         assert pool.closed  # the answers due would have been taken for the next call's
+
+
+@pytest.mark.parametrize("order", ["priority", "mutual"])
+def test_whom_all_followers_keep_clear_of_at_once_is_each_one_s_own(order):
+    team = _team(1, avoidance_order=order, compile=False)
+    rng = np.random.default_rng(11)
+    rows = list(range(len(team.names)))
+    for trial in range(40):
+        poses = rng.integers(0, 3, (6, 3)).astype(float)  # many ties
+        if trial % 4 == 0:
+            poses[rng.integers(0, 6), 0] = np.nan
+        shared = SharedStep(0.0, poses, {}, team.names, team.dt)
+        shared.measure(rows)
+        dist = np.stack([shared.distances(r) for r in rows])
+        many = team._keeps_clear_of_many(rows, dist)
+        assert many == [team.keeps_clear_of(n, poses) for n in team.names]
+    assert _team(1, avoidance=None)._keeps_clear_of_many(rows, dist) == [[]] * 6
+
+
+def test_nearest_rows_of_many_are_each_row_s_own():
+    rng = np.random.default_rng(2)
+    for trial in range(300):
+        m, c = rng.integers(1, 20), rng.integers(1, 30)
+        d = rng.integers(0, 6, (m, c)).astype(float) if trial % 2 else rng.uniform(0, 9, (m, c))
+        if trial % 5 == 0:
+            d[rng.integers(0, m), rng.integers(0, c)] = np.nan
+        if trial % 7 == 0:
+            d[rng.integers(0, m), rng.integers(0, c)] = np.inf
+        valid = rng.random((m, c)) < 0.7
+        k = int(rng.integers(1, 6))
+        for i, got in enumerate(nearest_rows_of_many(d, valid, k)):
+            cand = np.nonzero(valid[i])[0]
+            assert np.array_equal(got, cand[nearest_rows(d[i, cand], k)])

@@ -18,6 +18,7 @@ of this changes a number, to the last bit.
 from __future__ import annotations
 
 import functools
+import itertools
 import os
 import time
 from collections.abc import Collection, Mapping, Sequence
@@ -30,7 +31,12 @@ from numpy.typing import NDArray
 from formation_mpc.control.parallel import ParallelTeam, PartStep, split
 from formation_mpc.control.safety import SafetyFilter, SafetyOutcome
 from formation_mpc.control.solvers import follower_solver
-from formation_mpc.control.tracks import SharedStep, nearest_rows, plan_tracks
+from formation_mpc.control.tracks import (
+    SharedStep,
+    nearest_rows,
+    nearest_rows_of_many,
+    plan_tracks,
+)
 from formation_mpc.core.errors import ConfigurationError
 from formation_mpc.core.robot import RobotSpec
 from formation_mpc.formations import DistanceDistanceModel, LPsiModel
@@ -250,6 +256,14 @@ class TeamMPC:
             )
             for n in self.names
         }
+        # The same for all followers at once: the candidates of every follower in one order
+        # (the graph's, or the rows'), and per follower which of them are its own (those
+        # before it in the graph's order; or all but itself).
+        cols = [self._index[m] for m in order] if avoidance_order == "priority" else None
+        self._clear_cols = np.arange(len(self.names)) if cols is None else np.array(cols)
+        self._clear_limit = np.array(
+            [order.index(n) if cols is not None else len(self.names) for n in self.names]
+        )
         shared: dict[str, MPCProblem] = {}
         steps: dict[str, dict[int, NumericFunction]] = {}
         self.controllers: dict[str, FormationMPC] = {}
@@ -455,16 +469,25 @@ class TeamMPC:
         given; then the safety filter checks every command (against the plans published
         before the step, so the order changes nothing).
         """
-        shared.measure([self._index[n] for n in names])
-        solved = [self._solve(name, leader_track, shared) for name in names]
+        rows = [self._index[n] for n in names]
+        shared.measure(rows)
+        dist = np.stack([shared.distances(r) for r in rows]).reshape(len(rows), -1)
+        clear = self._keeps_clear_of_many(rows, dist)
+        solved = [
+            self._solve(name, leader_track, shared, nearest)
+            for name, nearest in zip(names, clear, strict=True)
+        ]
         commands = np.array([u for u, _ in solved]).reshape(-1, 2)
         infos = [i for _, i in solved]
-        return self._filtered(names, commands, shared, infos), infos
+        return self._filtered(names, commands, shared, infos, dist), infos
 
     def _solve(
-        self, name: str, leader_track: LeaderTrack, shared: SharedStep
+        self, name: str, leader_track: LeaderTrack, shared: SharedStep, nearest: list[str]
     ) -> tuple[NDArray[np.float64], StepInfo]:
-        """``name``'s MPC command ``(2,)`` (before the filter) and its diagnostics."""
+        """``name``'s MPC command ``(2,)`` (before the filter) and its diagnostics.
+
+        ``nearest``: the followers it keeps clear of (:meth:`keeps_clear_of`).
+        """
         poses = shared.poses
         lk = self._links[name]
         refs = [leader_track if r == LEADER else shared.track(r) for r in lk.refs]
@@ -477,7 +500,6 @@ class TeamMPC:
                 inputs=np.hstack([r.inputs for r in refs]),
             )
         )
-        nearest = self._keeps_clear_of(name, shared)
         nb = shared.centres(nearest) if nearest else None
         u, step_info = self.controllers[name].step_with_track(
             poses[self._index[name]][None, :], track, neighbors=nb, obstacles=self.obstacles
@@ -490,6 +512,7 @@ class TeamMPC:
         commands: NDArray[np.float64],
         shared: SharedStep,
         infos: Sequence[StepInfo],
+        dist: NDArray[np.float64],
     ) -> NDArray[np.float64]:
         """The followers' commands after the safety filter, against the published plans.
 
@@ -506,16 +529,18 @@ class TeamMPC:
             shared: The step's poses and published plans (of the followers within reach;
                 one without a plan there is taken to stand still at its measured pose).
             infos: Their diagnostics of this step.
+            dist: Distances from each of them to every follower, ``(m, n)``.
         """
         sf = self.safety
         if sf is None:
             return commands
         rows = [self._index[n] for n in names]
-        reach = sf.reach()
-        near = [
-            [j for j in np.nonzero(shared.distances(i) <= reach)[0].tolist() if j != i]
-            for i in rows
-        ]
+        within = dist <= sf.reach()
+        within[np.arange(len(rows)), rows] = False
+        hit_rows, hit_cols = np.nonzero(within)
+        ends = np.searchsorted(hit_rows, np.arange(len(rows) + 1)).tolist()
+        cols = hit_cols.tolist()
+        near = [cols[a:b] for a, b in itertools.pairwise(ends)]
         poses = shared.poses[rows]
         arcs = shared.arcs(sf)
         sent = self.robot.saturate(commands)
@@ -542,6 +567,29 @@ class TeamMPC:
         """
         poses = np.asarray(poses, dtype=float).reshape(len(self.names), 3)
         return self._keeps_clear_of(name, SharedStep(0.0, poses, {}, self.names, self.dt))
+
+    def _keeps_clear_of_many(
+        self, rows: Sequence[int], dist: NDArray[np.float64]
+    ) -> list[list[str]]:
+        """:meth:`keeps_clear_of` of the followers in these rows, from their distances.
+
+        ``dist``: from each of them to every follower, ``(len(rows), n)``.
+        """
+        av = self.avoidance
+        if av is None or av.n_neighbors == 0 or not rows:
+            return [[] for _ in rows]
+        cols = self._clear_cols
+        dist = dist[:, cols]
+        at = np.asarray(rows)
+        if self.avoidance_order == "priority":
+            valid = np.arange(len(cols))[None, :] < self._clear_limit[at][:, None]
+        else:
+            valid = cols[None, :] != at[:, None]
+        names = self.names
+        return [
+            [names[j] for j in cols[best].tolist()]
+            for best in nearest_rows_of_many(dist, valid, av.n_neighbors)
+        ]
 
     def _keeps_clear_of(self, name: str, shared: SharedStep) -> list[str]:
         """:meth:`keeps_clear_of` at the step's poses."""

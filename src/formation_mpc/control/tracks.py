@@ -20,7 +20,7 @@ from formation_mpc.control.safety import SafetyFilter
 from formation_mpc.core.robot import arc_step
 from formation_mpc.leaders.base import LeaderTrack
 
-__all__ = ["SharedStep", "nearest_rows", "plan_tracks"]
+__all__ = ["SharedStep", "nearest_rows", "nearest_rows_of_many", "plan_tracks"]
 
 
 def plan_tracks(
@@ -64,6 +64,43 @@ def nearest_rows(dist: NDArray[np.float64], k: int) -> NDArray[np.intp]:
             cand = np.nonzero(dist <= kth)[0]
             return cand[np.argsort(dist[cand], kind="stable")[:k]]
     return np.argsort(dist, kind="stable")[:k]
+
+
+def nearest_rows_of_many(
+    dist: NDArray[np.float64], valid: NDArray[np.bool_], k: int
+) -> list[NDArray[np.intp]]:
+    """:func:`nearest_rows` of many rows at once, each among its own candidates.
+
+    Row ``i``'s answer is ``c[nearest_rows(dist[i, c], k)]`` with ``c`` the positions where
+    ``valid[i]`` holds, to the last index: the ``k`` smallest valid entries, nearest first,
+    ties in their order. Rows with a non-finite valid entry, fewer than ``k`` candidates or a
+    tie at the ``k``-th smallest are answered one by one.
+
+    Args:
+        dist: Distances ``(m, c)``.
+        valid: Which entries are candidates ``(m, c)``.
+        k: How many of each row (at least 1).
+    """
+    m, c = dist.shape
+    out: list[NDArray[np.intp] | None] = [None] * m
+    counts = valid.sum(axis=1)
+    ok = (counts >= k) & np.where(valid, np.isfinite(dist), True).all(axis=1)
+    if k < c and ok.any():
+        rows = np.nonzero(ok)[0]
+        key = np.where(valid[rows], dist[rows], np.inf)
+        part = np.sort(np.argpartition(key, k - 1, axis=1)[:, :k], axis=1)
+        vals = np.take_along_axis(key, part, axis=1)
+        unique = (key <= vals.max(axis=1)[:, None]).sum(axis=1) == k  # no tie at the k-th
+        order = np.argsort(vals, axis=1, kind="stable")
+        best = np.take_along_axis(part, order, axis=1)
+        for j, i in enumerate(rows.tolist()):
+            if unique[j]:
+                out[i] = best[j]
+    for i in range(m):
+        if out[i] is None:
+            cand = np.nonzero(valid[i])[0]
+            out[i] = cand[nearest_rows(dist[i, cand], k)]
+    return [np.asarray(r, dtype=np.intp) for r in out]
 
 
 class SharedStep:
