@@ -2,8 +2,9 @@
 
 A column of n followers (n = 1, 10, 50, 100, 200, 1000; spacing 0.5 m, safety radius 0.3 m)
 behind a circle leader (radius 4 m, rate 0.1 rad/s), 0.2 s steps. Per n and repeat, the same
-run twice, back to back: every follower in this process (``workers=1``), and in two worker
-processes (``workers=2``); the two must give the same commands to the last bit (checked).
+run twice, back to back: every follower in this process (``workers=1``), and in two
+processes (``workers=2``: this one steps half of the followers while one worker process
+steps the other half); the two must give the same commands to the last bit (checked).
 Per n: the median, 95th percentile and maximum wall time of a whole synchronous team step,
 the same per robot, how much faster than real time the team runs (control interval / median
 step), and the second core's speed-up (median step on one / on two), each a median over
