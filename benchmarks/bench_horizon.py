@@ -20,6 +20,9 @@ Two QP forms of the same SQP (``mpc.qp``, see :mod:`formation_mpc.mpc.shooting`)
   small interval function mapped over the horizon, solved by HPIPM. Both take the same
   step from the same plan, to the QP solvers' tolerances.
 
+* ``structured-ff``: the structured form with ``mpc.guess_law: feedforward`` (the next
+  step's first guess ends with the feed-forward law instead of the paper's terminal law),
+  for the closed-loop cost of the capped iterations at long horizons.
 * ``acados`` (when installed, see :mod:`peer_acados`): the same problem in acados's OCP
   template, Gauss-Newton SQP capped at 5 iterations, HPIPM on the partially condensed QP
   (``SPEED_ABS``), its Cython wrapper; generated and compiled once per point (its
@@ -68,7 +71,7 @@ from formation_mpc.scenarios.simulation import simulate
 
 SCENARIOS = ("paper-fig2", "paper-fig7")
 NS = (10, 20, 30, 50, 70, 100)
-MODES = ("dense", "structured", "acados")
+MODES = ("dense", "structured", "structured-ff", "acados")
 
 
 def run_once(
@@ -77,7 +80,9 @@ def run_once(
     """Build a controller of horizon ``N * step``, run ``n_steps`` of the loop, measure."""
     step = float(scenario.mpc.step)
     model = build_model(scenario)
-    overrides: dict[str, Any] = {"horizon": N * step, "qp": mode}
+    overrides: dict[str, Any] = {"horizon": N * step, "qp": mode.removesuffix("-ff")}
+    if mode.endswith("-ff"):
+        overrides["guess_law"] = "feedforward"
     if max_iterations is not None:
         overrides["max_iterations"] = max_iterations
     t0 = time.perf_counter()
@@ -202,7 +207,12 @@ def plot(report: dict[str, Any], path: Path) -> None:
     fig = Figure(figsize=(13, 4.4), layout="constrained")
     ax_t, ax_c, ax_b = fig.subplots(1, 3)
     colours = {"paper-fig2": "tab:blue", "paper-fig7": "tab:red"}
-    styles = {"dense": ("--", "s"), "structured": ("-", "o"), "acados": ("-.", "^")}
+    styles = {
+        "dense": ("--", "s"),
+        "structured": ("-", "o"),
+        "structured-ff": (":", "D"),
+        "acados": ("-.", "^"),
+    }
     for sc in report["scenarios"]:
         c = colours.get(sc)
         for mode in MODES:
@@ -319,7 +329,7 @@ def main(argv: list[str] | None = None) -> int:
             for name in args.scenarios
             for N in args.ns
             for mode in MODES
-            if mode == "structured"
+            if mode in ("structured", "structured-ff")
             or (mode == "dense" and N <= args.dense_max_n)
             or (mode == "acados" and acados_ok)
         ]
