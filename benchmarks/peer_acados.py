@@ -85,15 +85,18 @@ def _import_acados() -> Any:
 
 
 @contextlib.contextmanager
-def quiet_fd1() -> Iterator[None]:
-    """Send what C code prints on file descriptor 1 to /dev/null while it runs.
+def quiet_fd1(path: Path | None = None) -> Iterator[None]:
+    """Send what C code and child processes print on file descriptor 1 elsewhere.
 
     acados's SQP prints a line on every solve that reaches its iteration cap, whatever its
-    print level. Used around whole closed loops, outside the timed calls.
+    print level: used around whole closed loops (outside the timed calls), with ``path``
+    ``None`` (/dev/null). Its build runs make and the compiler, whose output goes to
+    ``path``.
     """
     sys.stdout.flush()
     saved = os.dup(1)
-    devnull = os.open(os.devnull, os.O_WRONLY)
+    target = os.devnull if path is None else str(path)
+    devnull = os.open(target, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o644)
     try:
         os.dup2(devnull, 1)
         yield
@@ -286,8 +289,11 @@ class AcadosController:
         cwd = os.getcwd()
         os.chdir(build_dir)  # acados writes its build products next to the working folder
         log = io.StringIO()
+        build_log = build_dir / "build.log"
         try:
-            with contextlib.redirect_stdout(log):
+            # The template's prints, and make's and the compiler's output (on fd 1), go to
+            # logs that an error below quotes.
+            with contextlib.redirect_stdout(log), quiet_fd1(build_log):
                 at.AcadosOcpSolver.generate(ocp, json_file=json_file)
                 at.AcadosOcpSolver.build(ocp.code_export_directory, with_cython=True)
         finally:
@@ -296,7 +302,8 @@ class AcadosController:
         try:
             self._module = _load_wrapper(Path(ocp.code_export_directory), am.name)
         except ImportError as exc:
-            raise ImportError(f"{exc}; the build said:\n{log.getvalue()[-3000:]}") from exc
+            said = log.getvalue() + build_log.read_text(errors="replace")
+            raise ImportError(f"{exc}; the build said:\n{said[-3000:]}") from exc
         self.setup_seconds = time.perf_counter() - t0
         self._new_solver()
 
