@@ -70,13 +70,17 @@ def bench_real(base: Path, duration: float, reuse: bool = False) -> dict:
             "final_error_lockstep": float(_errors(lock_run)[-1, cols].max()),
         }
     print(f"\n### team-wedge-10, real clock at real time, {duration:.0f} s\n")
-    print("| robot | deadline misses | latency median (ms) | latency p99 (ms) "
-          "| max abs diff of its states vs lock step | final error real / lock step |")
+    print(
+        "| robot | deadline misses | latency median (ms) | latency p99 (ms) "
+        "| max abs diff of its states vs lock step | final error real / lock step |"
+    )
     print("|---|---|---|---|---|---|")
     for name, r in rows.items():
-        print(f"| {name} | {r['deadline_misses']} | {r['latency_median_ms']:.1f} "
-              f"| {r['latency_p99_ms']:.1f} | {r['max_state_diff']:.3g} "
-              f"| {r['final_error_real']:.3g} / {r['final_error_lockstep']:.3g} |")
+        print(
+            f"| {name} | {r['deadline_misses']} | {r['latency_median_ms']:.1f} "
+            f"| {r['latency_p99_ms']:.1f} | {r['max_state_diff']:.3g} "
+            f"| {r['final_error_real']:.3g} / {r['final_error_lockstep']:.3g} |"
+        )
     print(f"\nwall time: lock step {lock_wall:.1f} s, real {real_wall:.1f} s (with start-up)")
     return {"robots": rows, "wall_s": {"lockstep": lock_wall, "real": real_wall}}
 
@@ -84,13 +88,13 @@ def bench_real(base: Path, duration: float, reuse: bool = False) -> dict:
 def bench_sizes(base: Path, sizes: list[int], duration: float) -> dict:
     out = {}
     print(f"\n### wedges at real time, {duration:.0f} s each\n")
-    print("| followers | deadline misses (all robots) | steps | latency median (ms) "
-          "| latency p99 (ms) |")
+    print(
+        "| followers | deadline misses (all robots) | steps | latency median (ms) "
+        "| latency p99 (ms) |"
+    )
     print("|---|---|---|---|---|")
     for n in sizes:
-        scenario = load_scenario("team-wedge-10").replace(
-            {"pattern.n": n, "duration": duration}
-        )
+        scenario = load_scenario("team-wedge-10").replace({"pattern.n": n, "duration": duration})
         result, _, _ = _launch(scenario, base / f"wedge{n}-real", "real")
         robots = result.nodes["plant"][0]["robots"]
         misses = sum(s["deadline_misses"] for s in robots.values())
