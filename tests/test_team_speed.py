@@ -406,3 +406,17 @@ def test_nearest_rows_of_many_are_each_row_s_own():
         for i, got in enumerate(nearest_rows_of_many(d, valid, k)):
             cand = np.nonzero(valid[i])[0]
             assert np.array_equal(got, cand[nearest_rows(d[i, cand], k)])
+
+
+def test_distance_rows_are_the_rows_distances():
+    from formation_mpc.control.tracks import SharedStep
+
+    rng = np.random.default_rng(8)
+    poses = rng.uniform(-10, 10, (12, 3))
+    shared = SharedStep(0.0, poses, {}, [f"r{i}" for i in range(12)], 0.2)
+    shared.measure([4, 1, 9])
+    for rows in ([4, 1, 9], [1, 4], [2, 9, 2], []):
+        block = shared.distance_rows(rows)
+        assert block.shape == (len(rows), 12)
+        for row, d in zip(rows, block, strict=True):
+            assert np.array_equal(d, np.hypot(*(poses[:, :2] - poses[row, :2]).T))

@@ -471,7 +471,7 @@ class TeamMPC:
         """
         rows = [self._index[n] for n in names]
         shared.measure(rows)
-        dist = np.stack([shared.distances(r) for r in rows]).reshape(len(rows), -1)
+        dist = shared.distance_rows(rows)
         clear = self._keeps_clear_of_many(rows, dist)
         solved = [
             self._solve(name, leader_track, shared, nearest)

@@ -136,6 +136,7 @@ class SharedStep:
         self._times: NDArray[np.float64] | None = None
         self._dist: dict[int, NDArray[np.float64]] = {}
         self._arcs: NDArray[np.float64] | None = None
+        self._block: tuple[tuple[int, ...], NDArray[np.float64]] | None = None
 
     def _build_tracks(self) -> None:
         """Every published plan's track, in one pass over the intervals."""
@@ -186,6 +187,19 @@ class SharedStep:
         p, q = self.poses, self.poses[todo]
         block = np.hypot(p[None, :, 0] - q[:, None, 0], p[None, :, 1] - q[:, None, 1])
         self._dist.update(zip(todo, block, strict=True))
+        self._block = (tuple(todo), block)
+
+    def distance_rows(self, rows: Sequence[int]) -> NDArray[np.float64]:
+        """:meth:`distances` of these rows, as one array ``(len(rows), n)`` (do not modify).
+
+        The array :meth:`measure` computed when it computed just these rows, else a copy.
+        """
+        key = tuple(rows)
+        if self._block is not None and self._block[0] == key:
+            return self._block[1]
+        self.measure(rows)
+        n = len(self.poses)
+        return np.array([self._dist[r] for r in key]).reshape(len(key), n)
 
     def arcs(self, sf: SafetyFilter) -> NDArray[np.float64]:
         """Every robot's centres over the step, ``(S + 1, n, 2)`` (:meth:`SafetyFilter.predict`).
