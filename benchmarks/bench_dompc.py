@@ -327,6 +327,7 @@ def build_row(
                 tuple(scenario.mpc.P),
                 tuple(scenario.mpc.S),
                 terminal_region=spec.terminal_region,
+                max_iter=scenario.mpc.max_iterations,
                 **spec.overrides,
             )
             ctrl = built[key]
@@ -397,6 +398,8 @@ def run_once(
                 np.median((np.asarray(times) - np.asarray(ctrl.solver_times)) * 1e3)
             )
         out["first_plan"] = None if ctrl.first_plan is None else ctrl.first_plan.tolist()
+        if spec.kind == "acados":
+            out["first_cost_own"] = ctrl.first_cost
     else:
         statuses = [str(s) for s in result.diagnostics.get("status", [])]
         its = [int(i) for i in result.diagnostics.get("iterations", [])]
@@ -541,8 +544,9 @@ def markdown(report: dict[str, Any]) -> str:
         )
         lines.append("|---|---|---|---|")
         for key, item in ol.items():
+            own = f" (acados's own: {fmt(item['own_cost'], 5)})" if "own_cost" in item else ""
             lines.append(
-                f"| {sc['rows'][key]['label']} | {fmt(item['J'], 5)} | "
+                f"| {sc['rows'][key]['label']} | {fmt(item['J'], 5)}{own} | "
                 f"{fmt(item['terminal_region_max_h'], 3)} | "
                 f"{np.round(item['first_input'], 3).tolist()} |"
             )
@@ -596,7 +600,8 @@ def main(argv: list[str] | None = None) -> int:
             "impose a constraint at the last stage only); FormationMPC runs with and without",
             "acados_setup": "discrete exact-arc dynamics, NONLINEAR_LS Simpson stage cost, "
             "terminal NONLINEAR_LS 1/2 z'Sz, terminal region h_e <= 0 l1-softened (penalty 10), "
-            "GAUSS_NEWTON, SQP FIXED_STEP capped at 5, HPIPM, Cython wrapper; generated and "
+            "stage W = 2/6 (P, 4P, P) (acados scales stage costs by dt itself), GAUSS_NEWTON, "
+            "SQP FIXED_STEP capped at the scenario's 5, HPIPM, Cython wrapper; generated and "
             "compiled once per scenario and row (reported as compile_s of run 1), a new solver "
             "from that code for every run",
             "do_mpc_setup": "continuous model, leader pose as tvp, lterm = step * z'Pz at "
@@ -728,6 +733,13 @@ def main(argv: list[str] | None = None) -> int:
                 "cost_check": cost_check,
                 "open_loop_t0": open_loop_check(sc, first_plans),
             }
+            # acados's own cost of its first plan against ours of the same plan: the check
+            # that it states the same cost (equal when the plan is inside the region, where
+            # the l1 term is zero).
+            for spec in rows_run:
+                if spec.kind == "acados":
+                    item = report["scenarios"][name]["open_loop_t0"][spec.key]
+                    item["own_cost"] = runs[name][spec.key][0]["first_cost_own"]
     report["machine"]["loadavg_end"] = list(os.getloadavg())
     report["machine"]["code_end"] = code_state()
     report["wall_s"] = time.perf_counter() - t_all

@@ -37,7 +37,7 @@ construction (and the C compile, measured cold in a fresh cache on the first con
 excluded from per-step times and reported separately; every step is timed with
 ``time.perf_counter`` around ``ctrl.step(...)``, the first step included; the tables give the
 median over ``--repeats`` runs of each run's median / 95th percentile. Ratios against linear
-scaling are of numbers measured in the same run.
+scaling divide those medians (over runs of one invocation).
 """
 
 from __future__ import annotations
@@ -132,6 +132,7 @@ def run_acados(
             step,
             tuple(scenario.mpc.P),
             tuple(scenario.mpc.S),
+            max_iter=scenario.mpc.max_iterations,
             qp_solver="PARTIAL_CONDENSING_HPIPM",
             hpipm_mode="SPEED_ABS",
         )
@@ -145,7 +146,12 @@ def run_acados(
     statuses = np.asarray([str(s["status"]) for s in ctrl.stats], dtype=str)
     vals, counts = np.unique(statuses, return_counts=True)
     out.update(
-        settings={"acados": peer_acados.version(), "qp_solver": "PARTIAL_CONDENSING_HPIPM"},
+        settings={
+            "acados": peer_acados.version(),
+            "qp_solver": "PARTIAL_CONDENSING_HPIPM",
+            "hpipm_mode": "SPEED_ABS",
+            "max_iter": scenario.mpc.max_iterations,
+        },
         qp_form="acados",
         build_s=ctrl.setup_seconds,
         compile_s=ctrl.setup_seconds if first else 0.0,
@@ -172,7 +178,8 @@ def markdown(report: dict[str, Any]) -> str:
         f"Python {m['python']}, CasADi {m['casadi']}, {m['date_utc']}; load average at start "
         f"{m['loadavg_start']}, at end {m.get('loadavg_end')}; code: commit "
         f"{m['code']['commit'][:10]}, uncommitted src changes "
-        f"{m['code']['src_changes_uncommitted'] or 'none'}.",
+        f"{m['code']['src_changes_uncommitted'] or 'none'}; acados "
+        f"{m.get('acados') or 'not run: ' + str(report.get('acados_missing'))}.",
         f"FormationMPC, 5-iteration cap, terminal region on, step {report['step_s']} s; "
         f"{report['steps']} closed-loop steps per run, {report['repeats']} runs; medians over "
         "runs. 'compile s' is the cold C compile of the first construction; 'build s' the "
@@ -405,7 +412,7 @@ def main(argv: list[str] | None = None) -> int:
             report["rows"].append(row)
         for name in args.scenarios:
             base = [r for r in report["rows"] if r["scenario"] == name and r["qp"] == "structured"]
-            # acados against its own shortest horizon, our two forms against the structured one.
+            # acados against its own shortest horizon, our three forms against the structured one.
             peer = [r for r in report["rows"] if r["scenario"] == name and r["qp"] == "acados"]
             for ref_rows, own in (
                 (base, lambda r: r["qp"] != "acados"),

@@ -19,8 +19,9 @@ The problem, as formation-mpc states it (:mod:`formation_mpc.mpc.problem`):
   dynamics from :func:`formation_mpc.core.robot.arc_step_sym`, the plant's own model);
 - stage cost: ``z'Pz`` integrated over each interval by Simpson's rule at its start, middle
   and end (``NONLINEAR_LS`` with the three errors as outputs and weights
-  ``2 * delta/6 * (P, 4P, P)``, since acados's least squares carry a factor 1/2); the
-  model's own ``error_fn`` on the leader's pose at those instants (stage parameters);
+  ``2/6 * (P, 4P, P)``: acados's least squares carry a factor 1/2, and acados multiplies
+  every stage's cost, not the terminal one, by the interval ``delta`` itself); the model's
+  own ``error_fn`` on the leader's pose at those instants (stage parameters);
 - terminal cost ``1/2 z_N'S z_N`` and the terminal region ``h(z_N, psi_N, w(t+T)) <= 0``
   from the model's own ``region_fn``, softened with an exact l1 penalty of 10 (formation-mpc's
   elastic form with the same penalty);
@@ -74,9 +75,11 @@ def _import_acados() -> Any:
     import acados.acados_template as at
 
     tree = _source_tree(root, Path(acados.DIR), Path(acados.TEMPLATE_DIR))
-    os.environ.setdefault("ACADOS_SOURCE_DIR", str(tree))
-    os.environ.setdefault("TERA_PATH", acados.TERA_PATH)
-    os.environ.setdefault("ACADOS_PYTHON_INTERFACE_PATH", acados.TEMPLATE_DIR)
+    # Set, not defaulted: an ACADOS_SOURCE_DIR of another acados installation would pair
+    # this wheel's template with that installation's libraries.
+    os.environ["ACADOS_SOURCE_DIR"] = str(tree)
+    os.environ["TERA_PATH"] = acados.TERA_PATH
+    os.environ["ACADOS_PYTHON_INTERFACE_PATH"] = acados.TEMPLATE_DIR
     # The generated Makefile calls ``cython`` by name: the one of this interpreter.
     bindir = str(Path(sys.executable).parent)
     if bindir not in os.environ.get("PATH", "").split(os.pathsep):
@@ -85,25 +88,28 @@ def _import_acados() -> Any:
 
 
 @contextlib.contextmanager
-def quiet_fd1(path: Path | None = None) -> Iterator[None]:
-    """Send what C code and child processes print on file descriptor 1 elsewhere.
+def quiet_fd1(path: Path | None = None, fds: tuple[int, ...] = (1,)) -> Iterator[None]:
+    """Send what C code and child processes print on the file descriptors ``fds`` elsewhere.
 
     acados's SQP prints a line on every solve that reaches its iteration cap, whatever its
     print level: used around whole closed loops (outside the timed calls), with ``path``
-    ``None`` (/dev/null). Its build runs make and the compiler, whose output goes to
-    ``path``.
+    ``None`` (/dev/null). Its build runs make and the compiler, whose output and errors
+    (``fds=(1, 2)``) go to ``path``.
     """
     sys.stdout.flush()
-    saved = os.dup(1)
+    sys.stderr.flush()
+    saved = [os.dup(fd) for fd in fds]
     target = os.devnull if path is None else str(path)
-    devnull = os.open(target, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o644)
+    sink = os.open(target, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o644)
     try:
-        os.dup2(devnull, 1)
+        for fd in fds:
+            os.dup2(sink, fd)
         yield
     finally:
-        os.dup2(saved, 1)
-        os.close(saved)
-        os.close(devnull)
+        for fd, copy_ in zip(fds, saved, strict=True):
+            os.dup2(copy_, fd)
+            os.close(copy_)
+        os.close(sink)
 
 
 def _source_tree(root: Path, install: Path, template: Path) -> Path:
@@ -144,12 +150,10 @@ def available() -> tuple[bool, str]:
         return False, "Cython is not installed (pip install 'cython>=3.0')"
     try:
         at = _import_acados()
-    except Exception as exc:
+    except Exception as exc:  # any failure to import means the peer cannot run
         return False, f"acados_template does not import: {exc}"
     if not hasattr(at, "AcadosOcpSolver"):
         return False, "acados_template has no AcadosOcpSolver"
-    if ca.__file__ and str(root) in ca.__file__:
-        return False, f"casadi was taken from {root}, not from the environment"
     return True, ""
 
 
@@ -256,7 +260,8 @@ class AcadosController:
         Pd = np.asarray(P, dtype=float)
         ocp.cost.cost_type = "NONLINEAR_LS"
         ocp.cost.cost_type_e = "NONLINEAR_LS"
-        ocp.cost.W = np.diag(2.0 * dt / 6.0 * np.concatenate([Pd, 4.0 * Pd, Pd]))
+        # acados scales each stage's cost (not the terminal one) by its interval, dt, itself.
+        ocp.cost.W = np.diag(2.0 / 6.0 * np.concatenate([Pd, 4.0 * Pd, Pd]))
         ocp.cost.W_e = np.diag(np.asarray(S, dtype=float))
         ocp.cost.yref = np.zeros(3 * nz)
         ocp.cost.yref_e = np.zeros(nz)
@@ -293,7 +298,7 @@ class AcadosController:
         try:
             # The template's prints, and make's and the compiler's output (on fd 1), go to
             # logs that an error below quotes.
-            with contextlib.redirect_stdout(log), quiet_fd1(build_log):
+            with contextlib.redirect_stdout(log), quiet_fd1(build_log, fds=(1, 2)):
                 at.AcadosOcpSolver.generate(ocp, json_file=json_file)
                 at.AcadosOcpSolver.build(ocp.code_export_directory, with_cython=True)
         finally:
@@ -301,7 +306,7 @@ class AcadosController:
         self._model_name = am.name
         try:
             self._module = _load_wrapper(Path(ocp.code_export_directory), am.name)
-        except ImportError as exc:
+        except (ImportError, OSError) as exc:
             said = log.getvalue() + build_log.read_text(errors="replace")
             raise ImportError(f"{exc}; the build said:\n{said[-3000:]}") from exc
         self.setup_seconds = time.perf_counter() - t0
@@ -329,6 +334,7 @@ class AcadosController:
         self.times: list[float] = []
         self.stats: list[dict[str, Any]] = []
         self.first_plan: np.ndarray | None = None
+        self.first_cost = float("nan")
         self._started = False
 
     def plan(self) -> np.ndarray:
@@ -377,6 +383,9 @@ class AcadosController:
         )
         if self.first_plan is None:
             self.first_plan = self.plan()
+            # acados's own cost of that plan, for the benchmark's check that it states the
+            # same cost as formation-mpc (the plan scored by formation-mpc's J).
+            self.first_cost = float(self.solver.get_cost())
         return np.asarray(u0, dtype=float).reshape(self.nf, 2), {
             "status": self.stats[-1]["status"],
             "iterations": iterations,
