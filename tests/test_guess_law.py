@@ -8,6 +8,7 @@ capped iterations never build on each other. The feed-forward tail keeps the shi
 """
 
 import pytest
+from pydantic import ValidationError
 
 from formation_mpc.core.errors import ConfigurationError
 from formation_mpc.mpc import FormationMPC, MPCSettings
@@ -27,7 +28,10 @@ def test_the_setting_is_checked_and_reaches_the_controller():
     # The constructor's argument still overrides the setting (the certificate study's use).
     model = build_model(sc)
     other = FormationMPC(model, sc.robot_spec(), build_settings(sc), guess_law="feedforward")
-    assert other.guess_law == "feedforward"
+    assert other.guess_law == other.settings.guess_law == "feedforward"
+    # The law is no part of the problem: controllers of either law share one.
+    paper = FormationMPC(model, sc.robot_spec(), build_settings(sc), problem=other.problem)
+    assert paper.guess_law == "paper" and paper.problem is other.problem
 
 
 def test_a_scenario_file_names_the_law():
@@ -36,7 +40,7 @@ def test_a_scenario_file_names_the_law():
     doc["mpc"]["guess_law"] = "feedforward"
     assert type(sc).model_validate(doc).mpc.settings().guess_law == "feedforward"
     doc["mpc"]["guess_law"] = "terminal"
-    with pytest.raises(Exception, match="guess_law"):
+    with pytest.raises(ValidationError, match="guess_law"):
         type(sc).model_validate(doc)
 
 

@@ -35,6 +35,7 @@ checks above and the fallbacks then run in Python as described.
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import time
 from collections import deque
@@ -202,8 +203,10 @@ class FormationMPC:
             guess_law = settings.guess_law
         if guess_law not in GUESS_LAWS:
             raise ConfigurationError(
-                "guess_law", f"must be 'paper' or 'feedforward', got {guess_law!r}"
+                "guess_law", f"must be one of {', '.join(GUESS_LAWS)}, got {guess_law!r}"
             )
+        if guess_law != settings.guess_law:  # the settings say which law runs
+            settings = dataclasses.replace(settings, guess_law=guess_law)
         self.guess_law = guess_law
         self.model = model
         self.robot = robot
@@ -211,7 +214,8 @@ class FormationMPC:
         if problem is None:
             problem = MPCProblem(model, robot, settings, compile=compile, avoidance=avoidance)
         elif (problem.model.name, problem.model.nz) != (model.name, model.nz) or (
-            problem.settings != settings
+            # The guess law shapes only the controller's next first guess, not the problem.
+            dataclasses.replace(problem.settings, guess_law=guess_law) != settings
         ):
             raise ConfigurationError(
                 "problem", "a shared problem must have this model's kind and settings"
