@@ -84,10 +84,12 @@ def nearest_rows_of_many(
     m, c = dist.shape
     out: list[NDArray[np.intp] | None] = [None] * m
     counts = valid.sum(axis=1)
-    ok = (counts >= k) & np.where(valid, np.isfinite(dist), True).all(axis=1)
+    ok = (counts >= k) & ~(valid & ~np.isfinite(dist)).any(axis=1)
     if k < c and ok.any():
         rows = np.nonzero(ok)[0]
-        key = np.where(valid[rows], dist[rows], np.inf)
+        key = np.where(valid, dist, np.inf)
+        if len(rows) < m:
+            key = key[rows]
         part = np.sort(np.argpartition(key, k - 1, axis=1)[:, :k], axis=1)
         vals = np.take_along_axis(key, part, axis=1)
         unique = (key <= vals.max(axis=1)[:, None]).sum(axis=1) == k  # no tie at the k-th
