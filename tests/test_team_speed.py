@@ -309,7 +309,8 @@ def test_a_team_whose_worker_died_starts_new_ones_after_reset():
         _run(team, steps=1)
         pids = team.worker_pids
         os.kill(pids[0], signal.SIGKILL)
-        with pytest.raises(WorkerError):
+        os.waitpid(pids[0], 0)  # gone, its pipe closed, before the next step sends to it
+        with pytest.raises(WorkerError, match="died"):
             _run(team, steps=1)
         assert not any(_alive(p) for p in pids)
         team.reset()

@@ -207,8 +207,8 @@ class WorkerPool:
         their answers, and must come before the next :meth:`submit`.
 
         Raises:
-            WorkerError: The pool is closed, or a call is still due (the pool is then
-                closed: its answers would be taken for the next call's).
+            WorkerError: The pool is closed, a worker has died, or a call is still due (the
+                pool is then closed: its answers would be taken for the next call's).
         """
         if self._closed:
             raise WorkerError("the worker pool is closed")
@@ -218,8 +218,11 @@ class WorkerPool:
         self._pending = True
         sent = False
         try:
-            for conn, a in zip(self._conns, args, strict=True):
-                conn.send((method, tuple(a)))
+            for proc, conn, a in zip(self._procs, self._conns, args, strict=True):
+                try:
+                    conn.send((method, tuple(a)))
+                except OSError as exc:  # its end of the pipe is closed: it has died
+                    raise WorkerError(f"worker {proc.pid} died (its pipe closed)") from exc
             sent = True
         finally:
             if not sent:  # a worker failed, or an interrupt: replies still due are lost
