@@ -23,6 +23,8 @@ Two QP forms of the same SQP (``mpc.qp``, see :mod:`formation_mpc.mpc.shooting`)
 * ``structured-ff``: the structured form with ``mpc.guess_law: feedforward`` (the next
   step's first guess ends with the feed-forward law instead of the paper's terminal law),
   for the closed-loop cost of the capped iterations at long horizons.
+* ``structured-long``: the same with ``mpc.region_penalty: 1`` as well (the SQP's l1
+  penalty on the terminal region, 10 by default).
 * ``acados`` (when installed, see :mod:`peer_acados`): the same problem in acados's OCP
   template, Gauss-Newton SQP capped at 5 iterations, HPIPM on the partially condensed QP
   (``SPEED_ABS``), its Cython wrapper; generated and compiled once per point (its
@@ -71,7 +73,13 @@ from formation_mpc.scenarios.simulation import simulate
 
 SCENARIOS = ("paper-fig2", "paper-fig7")
 NS = (10, 20, 30, 50, 70, 100)
-MODES = ("dense", "structured", "structured-ff", "acados")
+MODES = ("dense", "structured", "structured-ff", "structured-long", "acados")
+
+#: Settings of our modes beyond ``mpc.qp``.
+MODE_SETTINGS: dict[str, dict[str, Any]] = {
+    "structured-ff": {"guess_law": "feedforward"},
+    "structured-long": {"guess_law": "feedforward", "region_penalty": 1.0},
+}
 
 
 def run_once(
@@ -80,9 +88,8 @@ def run_once(
     """Build a controller of horizon ``N * step``, run ``n_steps`` of the loop, measure."""
     step = float(scenario.mpc.step)
     model = build_model(scenario)
-    overrides: dict[str, Any] = {"horizon": N * step, "qp": mode.removesuffix("-ff")}
-    if mode.endswith("-ff"):
-        overrides["guess_law"] = "feedforward"
+    overrides: dict[str, Any] = {"horizon": N * step, "qp": mode.split("-")[0]}
+    overrides.update(MODE_SETTINGS.get(mode, {}))
     if max_iterations is not None:
         overrides["max_iterations"] = max_iterations
     t0 = time.perf_counter()
@@ -218,6 +225,7 @@ def plot(report: dict[str, Any], path: Path) -> None:
         "dense": ("--", "s"),
         "structured": ("-", "o"),
         "structured-ff": (":", "D"),
+        "structured-long": ("-", "v"),
         "acados": ("-.", "^"),
     }
     for sc in report["scenarios"]:
@@ -336,7 +344,7 @@ def main(argv: list[str] | None = None) -> int:
             for name in args.scenarios
             for N in args.ns
             for mode in MODES
-            if mode in ("structured", "structured-ff")
+            if mode in ("structured", "structured-ff", "structured-long")
             or (mode == "dense" and N <= args.dense_max_n)
             or (mode == "acados" and acados_ok)
         ]

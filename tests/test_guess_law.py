@@ -1,4 +1,6 @@
-"""``mpc.guess_law``: which law fills the last interval of the next step's first guess.
+"""Settings for long horizons: ``mpc.guess_law`` and ``mpc.region_penalty``.
+
+``guess_law`` says which law fills the last interval of the next step's first guess.
 
 With the iteration cap and a long horizon, the paper's terminal controller stops the robot
 over the shifted plan's last interval, the plan leaves the terminal region, and a
@@ -67,3 +69,33 @@ def test_the_shifted_plan_with_the_feedforward_tail_is_kept_at_a_long_horizon():
     # ... and the paper's tail, on the same loop, more than 1% above it: the reason for the
     # setting (measured +4.2%).
     assert costs["paper"] > 1.01 * costs["converged"]
+
+
+def test_the_region_penalty_is_checked_and_reaches_the_solver():
+    for bad in (0.0, -1.0, float("nan")):
+        with pytest.raises(ConfigurationError, match=r"mpc\.region_penalty"):
+            MPCSettings(region_penalty=bad)
+    sc = load_scenario("paper-fig2")
+    assert build_controller(sc, "mpc").solver.penalty == 10.0  # the default, unchanged
+    assert build_controller(sc, "mpc", region_penalty=1.0).solver.penalty == 1.0
+
+
+def test_the_long_horizon_settings_land_on_the_converged_closed_loop():
+    """l-psi at N = 50, 60 steps: the 5-iteration cap within 1% of 50 iterations a step.
+
+    Measured: 0.0172095 against 0.0172095; the feed-forward tail alone gives 0.021439
+    (+24.6%): with the region's penalty at 10 the line search takes short steps while the
+    first plans are far from converged.
+    """
+    sc = load_scenario("paper-fig2")
+    horizon = 50 * float(sc.mpc.step)
+    costs = {}
+    for key, overrides in (
+        ("long", {"guess_law": "feedforward", "region_penalty": 1.0}),
+        ("converged", {"max_iterations": 50}),
+    ):
+        ctrl = build_controller(sc, "mpc", horizon=horizon, qp="structured", **overrides)
+        res = simulate(sc, ctrl, duration=60 * float(sc.mpc.step))
+        assert res.status == "completed"
+        costs[key] = closed_loop_cost(res)
+    assert costs["long"] == pytest.approx(costs["converged"], rel=1e-2)

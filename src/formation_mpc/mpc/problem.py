@@ -124,6 +124,13 @@ class MPCSettings:
             roll-out and the iterations never build on each other; the feed-forward tail
             keeps them building (``benchmarks/bench_horizon.py``). The terminal controller
             still never drives a robot.
+        region_penalty: The SQP's l1 penalty on terminal-region violation (its merit and
+            the QP's slacks); default 10. At long horizons a large one lets the line search
+            take only short steps while the plan is far from converged (the full step's
+            second-order violation of the region outweighs its decrease of the cost), so
+            the capped iterations fall behind; 1 lands them on the converged closed loop
+            there (``benchmarks/bench_horizon.py``). At the paper's 10 intervals 10 holds
+            the region more often (l-l: 198 of 200 steps against 195 with 1).
     """
 
     horizon: float = 2.0
@@ -140,6 +147,7 @@ class MPCSettings:
     rate_weight: tuple[float, float] = (0.0, 0.0)
     qp: str = "auto"
     guess_law: str = "paper"
+    region_penalty: float = 10.0
 
     #: Most prediction intervals a horizon may hold; more is surely a typo.
     max_intervals = 10_000
@@ -191,6 +199,9 @@ class MPCSettings:
             raise ConfigurationError(
                 "mpc.qp", f"must be one of {', '.join(QP_FORMS)}, got {self.qp!r}"
             )
+        rho = self.region_penalty
+        if not (np.isfinite(rho) and rho > 0):
+            raise ConfigurationError("mpc.region_penalty", f"must be > 0, got {self._g(rho)}")
         if self.guess_law not in GUESS_LAWS:
             raise ConfigurationError(
                 "mpc.guess_law",

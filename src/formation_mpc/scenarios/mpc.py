@@ -85,6 +85,8 @@ class MpcConfig(Section):
         guess_law: The law filling the last interval of the next step's first guess:
             ``"paper"`` (default, eq. 13's terminal controller) or ``"feedforward"`` (see
             :attr:`MPCSettings.guess_law`; for long horizons).
+        region_penalty: The SQP's l1 penalty on terminal-region violation, > 0; default 10
+            (see :attr:`MPCSettings.region_penalty`; 1 for long horizons).
     """
 
     horizon: Number
@@ -106,6 +108,7 @@ class MpcConfig(Section):
     rate_weight: Annotated[tuple[Number, Number], BeforeValidator(sequence)] = (0.0, 0.0)
     qp: QpForm = "auto"
     guess_law: GuessLaw = "paper"
+    region_penalty: Number = 10.0
 
     @model_validator(mode="after")
     def _settings_build(self) -> MpcConfig:
@@ -155,6 +158,7 @@ class MpcConfig(Section):
             "rate_weight": self.rate_weight,
             "qp": self.qp,
             "guess_law": self.guess_law,
+            "region_penalty": self.region_penalty,
         }
         values.update(overrides)
         return MPCSettings(**values)
