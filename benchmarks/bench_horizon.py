@@ -75,9 +75,13 @@ SCENARIOS = ("paper-fig2", "paper-fig7")
 NS = (10, 20, 30, 50, 70, 100)
 MODES = ("dense", "structured", "structured-ff", "structured-long", "acados")
 
-#: Settings of our modes beyond ``mpc.qp``.
+#: Settings of our modes beyond ``mpc.qp``, pinned (the library's defaults choose them by
+#: the horizon: the paper's up to 10 intervals, structured-long's beyond).
+PAPER_SETTINGS: dict[str, Any] = {"guess_law": "paper", "region_penalty": 10.0}
 MODE_SETTINGS: dict[str, dict[str, Any]] = {
-    "structured-ff": {"guess_law": "feedforward"},
+    "dense": PAPER_SETTINGS,
+    "structured": PAPER_SETTINGS,
+    "structured-ff": {"guess_law": "feedforward", "region_penalty": 10.0},
     "structured-long": {"guess_law": "feedforward", "region_penalty": 1.0},
 }
 
@@ -89,7 +93,7 @@ def run_once(
     step = float(scenario.mpc.step)
     model = build_model(scenario)
     overrides: dict[str, Any] = {"horizon": N * step, "qp": mode.split("-")[0]}
-    overrides.update(MODE_SETTINGS.get(mode, {}))
+    overrides.update(MODE_SETTINGS[mode])
     if max_iterations is not None:
         overrides["max_iterations"] = max_iterations
     t0 = time.perf_counter()

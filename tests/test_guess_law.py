@@ -24,7 +24,10 @@ def test_the_setting_is_checked_and_reaches_the_controller():
     with pytest.raises(ConfigurationError, match=r"mpc\.guess_law"):
         MPCSettings(guess_law="terminal")
     sc = load_scenario("paper-fig2")
-    assert sc.mpc.guess_law == "paper"  # the paper's eq. 13 by default
+    assert sc.mpc.guess_law == "auto"
+    # "auto": the paper's eq. 13 at the paper's 10 intervals, the feed-forward tail beyond.
+    assert build_controller(sc, "mpc").guess_law == "paper"
+    assert build_controller(sc, "mpc", horizon=4.0).guess_law == "feedforward"
     ctrl = build_controller(sc, "mpc", guess_law="feedforward")
     assert ctrl.settings.guess_law == ctrl.guess_law == "feedforward"
     # The constructor's argument still overrides the setting (the certificate study's use).
@@ -34,6 +37,8 @@ def test_the_setting_is_checked_and_reaches_the_controller():
     # The law is no part of the problem: controllers of either law share one.
     paper = FormationMPC(model, sc.robot_spec(), build_settings(sc), problem=other.problem)
     assert paper.guess_law == "paper" and paper.problem is other.problem
+    with pytest.raises(ConfigurationError, match="guess_law"):
+        FormationMPC(model, sc.robot_spec(), build_settings(sc), guess_law="terminal")
 
 
 def test_a_scenario_file_names_the_law():
@@ -56,8 +61,8 @@ def test_the_shifted_plan_with_the_feedforward_tail_is_kept_at_a_long_horizon():
     horizon = 20 * float(sc.mpc.step)
     costs = {}
     for key, overrides in (
-        ("paper", {}),
-        ("feedforward", {"guess_law": "feedforward"}),
+        ("paper", {"guess_law": "paper", "region_penalty": 10.0}),
+        ("feedforward", {"guess_law": "feedforward", "region_penalty": 10.0}),
         ("converged", {"max_iterations": 50}),
     ):
         ctrl = build_controller(sc, "mpc", horizon=horizon, qp="structured", **overrides)
@@ -76,12 +81,15 @@ def test_the_region_penalty_is_checked_and_reaches_the_solver():
         with pytest.raises(ConfigurationError, match=r"mpc\.region_penalty"):
             MPCSettings(region_penalty=bad)
     sc = load_scenario("paper-fig2")
-    assert build_controller(sc, "mpc").solver.penalty == 10.0  # the default, unchanged
-    assert build_controller(sc, "mpc", region_penalty=1.0).solver.penalty == 1.0
+    assert build_controller(sc, "mpc").solver.penalty == 10.0  # the paper's 10 intervals
+    assert build_controller(sc, "mpc", horizon=4.0).solver.penalty == 1.0  # longer
+    assert build_controller(sc, "mpc", region_penalty=3.0).solver.penalty == 3.0
 
 
-def test_the_long_horizon_settings_land_on_the_converged_closed_loop():
+def test_the_long_horizon_defaults_land_on_the_converged_closed_loop():
     """l-psi at N = 50, 60 steps: the 5-iteration cap within 1% of 50 iterations a step.
+
+    The defaults at 50 intervals are the feed-forward tail and a region penalty of 1.
 
     Measured: 0.0172095 against 0.0172095; the feed-forward tail alone gives 0.021439
     (+24.6%): with the region's penalty at 10 the line search takes short steps while the
@@ -91,11 +99,13 @@ def test_the_long_horizon_settings_land_on_the_converged_closed_loop():
     horizon = 50 * float(sc.mpc.step)
     costs = {}
     for key, overrides in (
-        ("long", {"guess_law": "feedforward", "region_penalty": 1.0}),
-        ("converged", {"max_iterations": 50}),
+        ("long", {}),
+        ("converged", {"max_iterations": 50, "guess_law": "paper", "region_penalty": 10.0}),
     ):
         ctrl = build_controller(sc, "mpc", horizon=horizon, qp="structured", **overrides)
         res = simulate(sc, ctrl, duration=60 * float(sc.mpc.step))
         assert res.status == "completed"
         costs[key] = closed_loop_cost(res)
+        if key == "long":
+            assert (ctrl.guess_law, ctrl.solver.penalty) == ("feedforward", 1.0)
     assert costs["long"] == pytest.approx(costs["converged"], rel=1e-2)

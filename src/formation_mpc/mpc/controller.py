@@ -176,7 +176,8 @@ class FormationMPC:
             settings, to share (the desired pattern is a parameter, so robots of one kind
             share one compiled problem); ``compile`` and ``avoidance`` are then ignored.
         guess_law: Overrides ``settings.guess_law``, the law that fills the last interval
-            of the constructed plan (eq. 13): ``"paper"``, the terminal controller
+            of the constructed plan (eq. 13): ``"auto"`` (by the horizon, see
+            :class:`MPCSettings`), ``"paper"``, the terminal controller
             ``G^-1 K z``; ``"feedforward"``, ``G^-1 (F u_ref + K z)`` (the published plan's),
             which holds ``z = 0`` where the paper's law stops the robot and lets the leader
             carry the state out of the terminal region. The paper's algorithm is
@@ -199,15 +200,14 @@ class FormationMPC:
         problem: MPCProblem | None = None,
         guess_law: str | None = None,
     ) -> None:
-        if guess_law is None:
-            guess_law = settings.guess_law
-        if guess_law not in GUESS_LAWS:
-            raise ConfigurationError(
-                "guess_law", f"must be one of {', '.join(GUESS_LAWS)}, got {guess_law!r}"
-            )
-        if guess_law != settings.guess_law:  # the settings say which law runs
-            settings = dataclasses.replace(settings, guess_law=guess_law)
-        self.guess_law = guess_law
+        if guess_law is not None and guess_law != settings.guess_law:
+            if guess_law not in GUESS_LAWS:
+                raise ConfigurationError(
+                    "guess_law", f"must be one of {', '.join(GUESS_LAWS)}, got {guess_law!r}"
+                )
+            settings = dataclasses.replace(settings, guess_law=guess_law)  # they say which
+        #: The law in use (``settings.guess_law`` with ``"auto"`` resolved).
+        self.guess_law = settings.guess_law_used
         self.model = model
         self.robot = robot
         self.settings = settings
@@ -215,7 +215,7 @@ class FormationMPC:
             problem = MPCProblem(model, robot, settings, compile=compile, avoidance=avoidance)
         elif (problem.model.name, problem.model.nz) != (model.name, model.nz) or (
             # The guess law shapes only the controller's next first guess, not the problem.
-            dataclasses.replace(problem.settings, guess_law=guess_law) != settings
+            dataclasses.replace(problem.settings, guess_law=settings.guess_law) != settings
         ):
             raise ConfigurationError(
                 "problem", "a shared problem must have this model's kind and settings"

@@ -39,6 +39,7 @@ __all__ = [
     "DENSE_MAX_INPUTS",
     "GUESS_LAWS",
     "IN_REGION_TOL",
+    "PAPER_MAX_INTERVALS",
     "QP_FORMS",
     "MPCProblem",
     "MPCSettings",
@@ -47,8 +48,20 @@ __all__ = [
 #: Terminal-region values up to this count as inside (the QP's tolerance is 1e-10).
 IN_REGION_TOL = 1e-6
 
-#: Values of :attr:`MPCSettings.guess_law`.
-GUESS_LAWS = ("paper", "feedforward")
+#: Values of :attr:`MPCSettings.guess_law` (``"auto"`` resolves to one of the others).
+GUESS_LAWS = ("auto", "paper", "feedforward")
+
+#: With ``guess_law="auto"`` and ``region_penalty=None``, horizons of up to this many
+#: intervals (the paper's 10) take the paper's settings, longer ones those for long horizons
+#: (measured, ``benchmarks/bench_horizon.py``: at 10 intervals the paper's land on the
+#: converged closed-loop cost and the long-horizon ones cost l-l 1.2% more; from 20 to 100
+#: intervals the long-horizon ones land on it and the paper's miss it by up to 87%).
+PAPER_MAX_INTERVALS = 10
+
+#: The region penalty of :attr:`MPCSettings.region_penalty` up to and beyond
+#: :data:`PAPER_MAX_INTERVALS`.
+REGION_PENALTY_SHORT = 10.0
+REGION_PENALTY_LONG = 1.0
 
 #: Values of :attr:`MPCSettings.qp`.
 QP_FORMS = ("auto", "dense", "structured")
@@ -116,7 +129,9 @@ class MPCSettings:
             15), structured beyond. Both take the same
             steps (up to the QP solvers' tolerances); the paper's horizon (N = 10) is dense.
         guess_law: The law that fills the last interval of the constructed plan (eq. 13)
-            that the next step starts from: ``"paper"`` (default), the terminal controller
+            that the next step starts from: ``"auto"`` (default): ``"paper"`` for up to
+            :data:`PAPER_MAX_INTERVALS` intervals, ``"feedforward"`` beyond; ``"paper"``, the
+            terminal controller
             ``G^-1 K z``; ``"feedforward"``, ``G^-1 (F u_ref + K z)``, which holds the
             pattern where the paper's law stops the robot for that interval. With the
             iteration cap and long horizons the paper's law leaves the shifted plan outside
@@ -125,7 +140,9 @@ class MPCSettings:
             keeps them building (``benchmarks/bench_horizon.py``). The terminal controller
             still never drives a robot.
         region_penalty: The SQP's l1 penalty on terminal-region violation (its merit and
-            the QP's slacks); default 10. At long horizons a large one lets the line search
+            the QP's slacks); ``None`` (default): :data:`REGION_PENALTY_SHORT` (10) for up to
+            :data:`PAPER_MAX_INTERVALS` intervals, :data:`REGION_PENALTY_LONG` (1) beyond.
+            At long horizons a large one lets the line search
             take only short steps while the plan is far from converged (the full step's
             second-order violation of the region outweighs its decrease of the cost), so
             the capped iterations fall behind; 1 lands them on the converged closed loop
@@ -146,8 +163,8 @@ class MPCSettings:
     input_delay: int = 0
     rate_weight: tuple[float, float] = (0.0, 0.0)
     qp: str = "auto"
-    guess_law: str = "paper"
-    region_penalty: float = 10.0
+    guess_law: str = "auto"
+    region_penalty: float | None = None
 
     #: Most prediction intervals a horizon may hold; more is surely a typo.
     max_intervals = 10_000
@@ -200,7 +217,7 @@ class MPCSettings:
                 "mpc.qp", f"must be one of {', '.join(QP_FORMS)}, got {self.qp!r}"
             )
         rho = self.region_penalty
-        if not (np.isfinite(rho) and rho > 0):
+        if rho is not None and not (np.isfinite(rho) and rho > 0):
             raise ConfigurationError("mpc.region_penalty", f"must be > 0, got {self._g(rho)}")
         if self.guess_law not in GUESS_LAWS:
             raise ConfigurationError(
@@ -229,6 +246,25 @@ class MPCSettings:
                 raise ConfigurationError(
                     f"mpc.rate_weight[{i}]", f"must be >= 0, got {self._g(value)}"
                 )
+
+    @property
+    def long_horizon(self) -> bool:
+        """Whether the horizon is longer than the paper's (:data:`PAPER_MAX_INTERVALS`)."""
+        return self.n_intervals > PAPER_MAX_INTERVALS
+
+    @property
+    def guess_law_used(self) -> str:
+        """:attr:`guess_law` with ``"auto"`` resolved by the horizon."""
+        if self.guess_law != "auto":
+            return self.guess_law
+        return "feedforward" if self.long_horizon else "paper"
+
+    @property
+    def region_penalty_used(self) -> float:
+        """:attr:`region_penalty` with ``None`` resolved by the horizon."""
+        if self.region_penalty is not None:
+            return float(self.region_penalty)
+        return REGION_PENALTY_LONG if self.long_horizon else REGION_PENALTY_SHORT
 
     @property
     def n_intervals(self) -> int:

@@ -520,4 +520,4 @@ def make_solver(problem: MPCProblem) -> GaussNewtonSQP | IpoptSolver:
     """The solver named by ``problem.settings.solver``."""
     if problem.settings.solver == "ipopt":
         return IpoptSolver(problem, options={"mu_init": 1e-3, "warm_start_init_point": "yes"})
-    return GaussNewtonSQP(problem, penalty=problem.settings.region_penalty)
+    return GaussNewtonSQP(problem, penalty=problem.settings.region_penalty_used)

@@ -53,7 +53,7 @@ SOLVERS: tuple[str, ...] = get_args(Solver)
 WarmStart = Literal["best", "paper"]
 
 #: Values of ``mpc.guess_law`` (see :attr:`MPCSettings.guess_law`).
-GuessLaw = Literal["paper", "feedforward"]
+GuessLaw = Literal["auto", "paper", "feedforward"]
 #: Values of ``mpc.qp`` (see :attr:`MPCSettings.qp`).
 QpForm = Literal["auto", "dense", "structured"]
 
@@ -83,10 +83,11 @@ class MpcConfig(Section):
             :data:`~formation_mpc.mpc.problem.DENSE_MAX_INPUTS` inputs over the horizon,
             structured beyond), ``"dense"`` or ``"structured"`` (see :attr:`MPCSettings.qp`).
         guess_law: The law filling the last interval of the next step's first guess:
-            ``"paper"`` (default, eq. 13's terminal controller) or ``"feedforward"`` (see
-            :attr:`MPCSettings.guess_law`; for long horizons).
-        region_penalty: The SQP's l1 penalty on terminal-region violation, > 0; default 10
-            (see :attr:`MPCSettings.region_penalty`; 1 for long horizons).
+            ``"auto"`` (default: ``"paper"``, eq. 13's terminal controller, up to 10
+            intervals; ``"feedforward"`` beyond), ``"paper"`` or ``"feedforward"`` (see
+            :attr:`MPCSettings.guess_law`).
+        region_penalty: The SQP's l1 penalty on terminal-region violation, > 0; default
+            none: 10 up to 10 intervals, 1 beyond (see :attr:`MPCSettings.region_penalty`).
     """
 
     horizon: Number
@@ -107,8 +108,8 @@ class MpcConfig(Section):
     input_delay: StepDelay = 0
     rate_weight: Annotated[tuple[Number, Number], BeforeValidator(sequence)] = (0.0, 0.0)
     qp: QpForm = "auto"
-    guess_law: GuessLaw = "paper"
-    region_penalty: Number = 10.0
+    guess_law: GuessLaw = "auto"
+    region_penalty: Number | None = None
 
     @model_validator(mode="after")
     def _settings_build(self) -> MpcConfig:
