@@ -271,7 +271,10 @@ def plot(report: dict[str, Any], path: Path) -> None:
     ax_t.set_title("Per-step time, 5 SQP iterations (band: linear to 1.2x)")
     ax_t.grid(True, which="both", alpha=0.3)
     ax_t.legend(fontsize=6.5, loc="upper left")
-    ax_c.axhline(1.0, color="k", lw=0.8, ls=":")
+    ax_c.axhline(1.0, color="k", lw=0.8, ls=":", label="1% (the target)")
+    # Linear within +-1 %, logarithmic beyond: ours near 0 and the far misses both show.
+    ax_c.set_yscale("symlog", linthresh=1.0)
+    ax_c.set_ylim(bottom=-1.0)
     ax_c.set_xlabel("horizon intervals N")
     ax_c.set_ylabel("closed-loop cost above converged (%)")
     ax_c.set_title(f"5-iteration cap vs {report['converged_iterations']} iterations")
