@@ -17,6 +17,9 @@ from formation_mpc.core.robot import RobotSpec, arc_step
 from formation_mpc.formations.graph import FormationGraph, Link
 from formation_mpc.leaders import Circle
 from formation_mpc.mpc import Avoidance, MPCSettings
+from formation_mpc.scenarios import load_scenario
+from formation_mpc.scenarios.building import build_team_controller
+from formation_mpc.sim.team import simulate_team
 
 ROBOT = RobotSpec()
 
@@ -421,3 +424,26 @@ def test_distance_rows_are_the_rows_distances():
         assert block.shape == (len(rows), 12)
         for row, d in zip(rows, block, strict=True):
             assert np.array_equal(d, np.hypot(*(poses[:, :2] - poses[row, :2]).T))
+
+
+def test_more_processes_than_followers_is_as_many_as_there_are_followers():
+    """A team of one set to two processes steps in this one (it has nothing to split)."""
+    sc = load_scenario("team-paper-fig2")
+    ctrl = build_team_controller(sc)
+    ctrl.workers = 2
+    assert ctrl.workers == len(ctrl.followers) == 1
+    with ctrl:
+        res = simulate_team(
+            graph=sc.team_graph(),
+            robot=sc.robot_spec(),
+            leader=sc.build_leader(),
+            initial_poses=sc.initial_poses,
+            duration=2 * sc.mpc.step,
+            step=sc.mpc.step,
+            controller=ctrl,
+            safety_radius=sc.safety_radius,
+        )
+        assert ctrl.worker_pids == []  # no worker was started
+    assert res.status == "completed"
+    with pytest.raises(ConfigurationError, match="workers"):
+        ctrl.workers = 0

@@ -227,9 +227,7 @@ class TeamMPC:
         if workers is None:
             many = len(self.followers) >= PARALLEL_MIN_FOLLOWERS
             workers = min(2, _usable_cores()) if many else 1
-        #: Processes :meth:`step` runs the followers in (1: this one); it may be changed
-        #: before the first step, or after :meth:`close`.
-        self.workers = min(workers, max(1, len(self.followers)))
+        self.workers = workers  # may be changed before the first step, or after close()
         self._config: dict[str, Any] = {
             "graph": graph,
             "robot": robot,
@@ -297,6 +295,22 @@ class TeamMPC:
             self._parallel = None  # the workers failed or were interrupted: start anew
         if self._parallel is not None:
             self._parallel.reset()
+
+    @property
+    def workers(self) -> int:
+        """Processes the team steps in: this one and ``workers - 1`` worker processes.
+
+        Set to more than there are followers, it is the number of followers (a process
+        with no follower would have nothing to step). Changing it takes effect from the
+        next :meth:`start` (the first :meth:`step` after :meth:`close`).
+        """
+        return self._workers
+
+    @workers.setter
+    def workers(self, value: int) -> None:
+        if int(value) != value or value < 1:
+            raise ConfigurationError("workers", f"at least 1, got {value}")
+        self._workers = min(int(value), max(1, len(self.followers)))
 
     def start(self) -> None:
         """Start the worker processes now, if :attr:`workers` asks for them and none run.
