@@ -124,6 +124,34 @@ def step_stats(seconds: Sequence[float]) -> dict[str, float]:
     }
 
 
+def loop_record(
+    result: Any, seconds: Sequence[float], step: float, statuses: Sequence[str]
+) -> dict[str, Any]:
+    """What every benchmark keeps of one timed closed loop.
+
+    The per-step statistics (:func:`step_stats`), the closed-loop cost, the largest final
+    formation error, how the run ended, its three slowest steps and the count of each solver
+    status.
+    """
+    from formation_mpc.results.metrics import closed_loop_cost
+
+    out: dict[str, Any] = dict(step_stats(seconds))
+    ms = np.asarray(seconds, dtype=float) * 1e3
+    vals, counts = np.unique(np.asarray(statuses, dtype=str), return_counts=True)
+    out.update(
+        closed_loop_cost=closed_loop_cost(result),
+        final_error_max_abs=float(np.max(np.abs(result.errors[-1]))),
+        run_status=result.status,
+        run_reason=result.reason,
+        slowest_steps=[
+            {"k": int(k), "t": float(k * step), "ms": float(ms[k])}
+            for k in np.argsort(ms)[::-1][:3]
+        ],
+        solver_status={str(v): int(c) for v, c in zip(vals, counts, strict=True)},
+    )
+    return out
+
+
 def summarize_runs(runs: list[dict[str, float]], keys: Sequence[str]) -> dict[str, Any]:
     """Median over runs of each key, with the spread (min, max) of the per-run values."""
     out: dict[str, Any] = {}

@@ -65,15 +65,14 @@ from _common import (
     code_state,
     compile_cache,
     fmt,
+    loop_record,
     machine_info,
-    step_stats,
     summarize_runs,
     write_json,
 )
 
 from formation_mpc.core.robot import RobotSpec
 from formation_mpc.formations.base import FormationModel
-from formation_mpc.results.metrics import closed_loop_cost
 from formation_mpc.scenarios import load_scenario
 from formation_mpc.scenarios.building import build_controller, build_model
 from formation_mpc.scenarios.simulation import simulate
@@ -315,24 +314,19 @@ def build_row(
     """
     model = build_model(scenario)
     if spec.kind == "acados":
-        built = {} if built is None else built
-        key = (scenario.name, spec.key)
-        first = key not in built
-        if first:
-            built[key] = peer_acados.AcadosController(
-                model,
-                scenario.robot_spec(),
-                scenario.mpc.horizon,
-                scenario.mpc.step,
-                tuple(scenario.mpc.P),
-                tuple(scenario.mpc.S),
-                terminal_region=spec.terminal_region,
-                max_iter=scenario.mpc.max_iterations,
-                **spec.overrides,
-            )
-            ctrl = built[key]
-        else:
-            ctrl = built[key].fresh()
+        ctrl, first = peer_acados.AcadosController.built_once(
+            {} if built is None else built,
+            (scenario.name, spec.key),
+            model=model,
+            robot=scenario.robot_spec(),
+            horizon=scenario.mpc.horizon,
+            step=scenario.mpc.step,
+            P=tuple(scenario.mpc.P),
+            S=tuple(scenario.mpc.S),
+            terminal_region=spec.terminal_region,
+            max_iter=scenario.mpc.max_iterations,
+            **spec.overrides,
+        )
         return ctrl, {
             "build_s": ctrl.setup_seconds,
             "compile_s": ctrl.setup_seconds if first else 0.0,
@@ -379,15 +373,7 @@ def run_once(
     with quiet:
         result = simulate(scenario, ctrl, duration=n_steps * step)
     times = ctrl.times
-    out: dict[str, Any] = dict(step_stats(times))
-    out.update(build)
-    out["closed_loop_cost"] = closed_loop_cost(result)
-    out["final_error_max_abs"] = float(np.max(np.abs(result.errors[-1])))
-    out["run_status"] = result.status
-    out["run_reason"] = result.reason
-    ms = np.asarray(times) * 1e3
-    slow = np.argsort(ms)[::-1][:3]
-    out["slowest_steps"] = [{"k": int(k), "t": float(k * step), "ms": float(ms[k])} for k in slow]
+    out: dict[str, Any] = dict(build)
     if spec.kind in ("do-mpc", "acados"):
         statuses = [str(s["status"]) for s in ctrl.stats]
         its = [s["iterations"] for s in ctrl.stats]
@@ -405,11 +391,29 @@ def run_once(
         its = [int(i) for i in result.diagnostics.get("iterations", [])]
         ok = result.diagnostics.get("terminal_ok", [])
         out["terminal_ok_steps"] = int(sum(bool(x) for x in ok))
-    vals, counts = np.unique(np.asarray(statuses, dtype=str), return_counts=True)
-    out["solver_status"] = {str(v): int(c) for v, c in zip(vals, counts, strict=True)}
+    out.update(loop_record(result, times, step, statuses))
     out["iterations_mean"] = float(np.mean(its)) if its else float("nan")
     out["iterations_max"] = int(np.max(its)) if its else 0
     return out
+
+
+def per_run_ratios(
+    numerator: list[dict[str, Any]], denominator: list[dict[str, Any]]
+) -> dict[str, Any]:
+    """Median and p95 step time of one row over another's, formed run by run.
+
+    The medians over runs of those per-run ratios, and the ratios themselves.
+    """
+    per_run = {
+        q: [n[f"{q}_ms"] / d[f"{q}_ms"] for n, d in zip(numerator, denominator, strict=True)]
+        for q in ("median", "p95")
+    }
+    return {
+        "median": float(np.median(per_run["median"])),
+        "p95": float(np.median(per_run["p95"])),
+        "median_runs": per_run["median"],
+        "p95_runs": per_run["p95"],
+    }
 
 
 def _pack(prob: Any, poses: np.ndarray, track: Any) -> np.ndarray:
@@ -650,39 +654,16 @@ def main(argv: list[str] | None = None) -> int:
                     settings=dict(spec.overrides),
                 )
                 rows[spec.key] = row
-            ratios = {}
-            for ours in ("ours_5it_notr", "ours_5it_tr"):
-                per_run = {
-                    q: [
-                        d[f"{q}_ms"] / o[f"{q}_ms"]
-                        for d, o in zip(runs[name]["dompc_notr"], runs[name][ours], strict=True)
-                    ]
-                    for q in ("median", "p95")
-                }
-                ratios[f"vs_{ours}"] = {
-                    "median": float(np.median(per_run["median"])),
-                    "p95": float(np.median(per_run["p95"])),
-                    "median_runs": per_run["median"],
-                    "p95_runs": per_run["p95"],
-                }
+            sc_runs = runs[name]
+            ratios = {
+                f"vs_{ours}": per_run_ratios(sc_runs["dompc_notr"], sc_runs[ours])
+                for ours in ("ours_5it_notr", "ours_5it_tr")
+            }
             for spec in rows_run:
-                if spec.kind != "acados":
-                    continue
-                per_run = {
-                    q: [
-                        o[f"{q}_ms"] / a[f"{q}_ms"]
-                        for o, a in zip(
-                            runs[name]["ours_5it_tr"], runs[name][spec.key], strict=True
-                        )
-                    ]
-                    for q in ("median", "p95")
-                }
-                ratios[f"ours_vs_{spec.key}"] = {
-                    "median": float(np.median(per_run["median"])),
-                    "p95": float(np.median(per_run["p95"])),
-                    "median_runs": per_run["median"],
-                    "p95_runs": per_run["p95"],
-                }
+                if spec.kind == "acados":
+                    ratios[f"ours_vs_{spec.key}"] = per_run_ratios(
+                        sc_runs["ours_5it_tr"], sc_runs[spec.key]
+                    )
 
             def check(label: str, a: str, b: str, rows: dict = rows) -> dict[str, Any]:
                 ca_, cb = rows[a]["closed_loop_cost"], rows[b]["closed_loop_cost"]

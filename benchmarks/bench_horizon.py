@@ -60,13 +60,12 @@ from _common import (
     code_state,
     compile_cache,
     fmt,
+    loop_record,
     machine_info,
-    step_stats,
     summarize_runs,
     write_json,
 )
 
-from formation_mpc.results.metrics import closed_loop_cost
 from formation_mpc.scenarios import load_scenario
 from formation_mpc.scenarios.building import build_controller, build_model
 from formation_mpc.scenarios.simulation import simulate
@@ -103,8 +102,8 @@ def run_once(
     settings = dataclasses.asdict(inner.settings)
     ctrl = TimedFormationMPC(inner)
     result = simulate(scenario, ctrl, duration=n_steps * step)
-    out: dict[str, Any] = dict(step_stats(ctrl.times))
-    ms = np.asarray(ctrl.times) * 1e3
+    statuses = [str(s) for s in result.diagnostics.get("status", [])]
+    out = loop_record(result, ctrl.times, step, statuses)
     out.update(
         settings=settings,
         qp_form=inner.problem.qp_form,
@@ -113,18 +112,7 @@ def run_once(
         compiled=ci.compiled,
         cached=ci.cached,
         compile_reason=ci.reason,
-        closed_loop_cost=closed_loop_cost(result),
-        final_error_max_abs=float(np.max(np.abs(result.errors[-1]))),
-        run_status=result.status,
-        run_reason=result.reason,
-        slowest_steps=[
-            {"k": int(k), "t": float(k * step), "ms": float(ms[k])}
-            for k in np.argsort(ms)[::-1][:3]
-        ],
     )
-    st = np.asarray(result.diagnostics.get("status", []), dtype=str)
-    vals, counts = np.unique(st, return_counts=True)
-    out["solver_status"] = {str(v): int(c) for v, c in zip(vals, counts, strict=True)}
     return out
 
 
@@ -133,29 +121,22 @@ def run_acados(
 ) -> dict[str, Any]:
     """acados's capped SQP on the same closed loop (built once per point, then new solvers)."""
     step = float(scenario.mpc.step)
-    key = (scenario.name, N)
-    first = key not in built
-    if first:
-        built[key] = peer_acados.AcadosController(
-            build_model(scenario),
-            scenario.robot_spec(),
-            N * step,
-            step,
-            tuple(scenario.mpc.P),
-            tuple(scenario.mpc.S),
-            max_iter=scenario.mpc.max_iterations,
-            qp_solver="PARTIAL_CONDENSING_HPIPM",
-            hpipm_mode="SPEED_ABS",
-        )
-        ctrl = built[key]
-    else:
-        ctrl = built[key].fresh()
+    ctrl, first = peer_acados.AcadosController.built_once(
+        built,
+        (scenario.name, N),
+        model=build_model(scenario),
+        robot=scenario.robot_spec(),
+        horizon=N * step,
+        step=step,
+        P=tuple(scenario.mpc.P),
+        S=tuple(scenario.mpc.S),
+        max_iter=scenario.mpc.max_iterations,
+        qp_solver="PARTIAL_CONDENSING_HPIPM",
+        hpipm_mode="SPEED_ABS",
+    )
     with peer_acados.quiet_fd1():
         result = simulate(scenario, ctrl, duration=n_steps * step)
-    out: dict[str, Any] = dict(step_stats(ctrl.times))
-    ms = np.asarray(ctrl.times) * 1e3
-    statuses = np.asarray([str(s["status"]) for s in ctrl.stats], dtype=str)
-    vals, counts = np.unique(statuses, return_counts=True)
+    out = loop_record(result, ctrl.times, step, [str(s["status"]) for s in ctrl.stats])
     out.update(
         settings={
             "acados": peer_acados.version(),
@@ -169,15 +150,6 @@ def run_acados(
         compiled=True,
         cached=not first,
         compile_reason="",
-        closed_loop_cost=closed_loop_cost(result),
-        final_error_max_abs=float(np.max(np.abs(result.errors[-1]))),
-        run_status=result.status,
-        run_reason=result.reason,
-        slowest_steps=[
-            {"k": int(k), "t": float(k * step), "ms": float(ms[k])}
-            for k in np.argsort(ms)[::-1][:3]
-        ],
-        solver_status={str(v): int(c) for v, c in zip(vals, counts, strict=True)},
     )
     return out
 

@@ -317,6 +317,20 @@ class AcadosController:
         self._params = np.zeros((self.N + 1, self._params_size))
         self.reset()
 
+    @classmethod
+    def built_once(
+        cls, built: dict[Any, AcadosController], key: Any, **kwargs: Any
+    ) -> tuple[AcadosController, bool]:
+        """The controller of ``key``: generated and compiled on first use, then :meth:`fresh`.
+
+        Returns the controller and whether this call built it (its ``setup_seconds`` is then
+        the generation and compile).
+        """
+        if key not in built:
+            built[key] = cls(**kwargs)
+            return built[key], True
+        return built[key].fresh(), False
+
     def fresh(self) -> AcadosController:
         """A controller with a new solver (new memory) from the same compiled code.
 
