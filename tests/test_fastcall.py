@@ -76,3 +76,45 @@ def test_numeric_function_refuses_arguments_of_the_wrong_shape():
     b = nf(np.arange(3.0).reshape(1, 3), np.arange(6.0).reshape(2, 3).reshape(-1, order="F"))
     for x, y in zip(a, b, strict=True):
         np.testing.assert_array_equal(x, y)
+
+
+def test_mapped_function_gives_each_point_what_a_call_at_it_gives():
+    from formation_mpc.mpc.fastcall import MappedFunction
+
+    f = _example()
+    nf = NumericFunction(f)
+    m = 4
+    mapped = MappedFunction(f, m)
+    rng = np.random.default_rng(1)
+    xs, Ms = rng.normal(size=(m, 3)), rng.normal(size=(m, 2, 3))
+    # A matrix argument is given per point as its entries in column-major order.
+    points = mapped(xs, np.array([M.reshape(-1, order="F") for M in Ms]))
+    assert len(points) == m
+    for k in range(m):
+        want = nf(xs[k], Ms[k])
+        assert len(points[k]) == len(want)
+        for g, w in zip(points[k], want, strict=True):
+            # The map runs the same code at each point: identical, not just close.
+            assert g.shape == w.shape
+            np.testing.assert_array_equal(g, w)
+    # One value for all points: a scalar or one point's entries.
+    same = mapped(xs[0], 0.5)
+    for k in range(m):
+        np.testing.assert_array_equal(same[k][1], nf(xs[0], 0.5)[1])
+    # Results survive the next call.
+    kept = [r.copy() for r in points[2]]
+    mapped(np.zeros((m, 3)), 0.0)
+    for g, w in zip(points[2], kept, strict=True):
+        np.testing.assert_array_equal(g, w)
+
+
+def test_mapped_function_refuses_wrong_shapes_and_arity():
+    from formation_mpc.mpc.fastcall import MappedFunction
+
+    mapped = MappedFunction(_example(), 3)
+    with pytest.raises(ConfigurationError, match=r"input 0 \(i0\) must have shape \(3, 3\)"):
+        mapped(np.zeros((2, 3)), 0.0)
+    with pytest.raises(UsageError, match="expected 2 arguments, got 1"):
+        mapped(np.zeros((3, 3)))
+    with pytest.raises(ConfigurationError, match="at least 1 point"):
+        MappedFunction(_example(), 0)

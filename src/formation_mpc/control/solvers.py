@@ -13,7 +13,9 @@ follower, it takes a third less time per call in a team of 100.
 
 from __future__ import annotations
 
-from formation_mpc.mpc.fastcall import NumericFunction
+from typing import Any
+
+from formation_mpc.mpc.fastcall import MappedFunction, NumericFunction
 from formation_mpc.mpc.problem import MPCProblem
 from formation_mpc.mpc.sqp import GaussNewtonSQP, IpoptSolver, make_solver
 
@@ -25,11 +27,11 @@ class SharedStepSQP(GaussNewtonSQP):
 
     Args:
         problem: The problem (shared by the followers of a link kind).
-        shared: The fused step functions by iteration cap, one dict per problem, filled by
-            whichever follower asks first.
+        shared: The fused step functions by iteration cap (and mapped ones by cap and number
+            of points), one dict per problem, filled by whichever follower asks first.
     """
 
-    def __init__(self, problem: MPCProblem, shared: dict[int, NumericFunction]) -> None:
+    def __init__(self, problem: MPCProblem, shared: dict[Any, Any]) -> None:
         super().__init__(problem)
         self._shared = shared
 
@@ -41,10 +43,17 @@ class SharedStepSQP(GaussNewtonSQP):
             self._shared[max_iterations] = f
         return f
 
+    def mapped_step_function(self, max_iterations: int, m: int) -> MappedFunction:
+        """The problem's mapped fused step for this cap and ``m``, made by the first to ask."""
+        key = ("mapped", max_iterations, m)
+        f = self._shared.get(key)
+        if f is None:
+            f = super().mapped_step_function(max_iterations, m)
+            self._shared[key] = f
+        return f
 
-def follower_solver(
-    problem: MPCProblem, shared: dict[int, NumericFunction]
-) -> GaussNewtonSQP | IpoptSolver:
+
+def follower_solver(problem: MPCProblem, shared: dict[Any, Any]) -> GaussNewtonSQP | IpoptSolver:
     """A follower's own solver of ``problem``, the one its settings name.
 
     The built-in SQP solver gets its fused step through ``shared``.

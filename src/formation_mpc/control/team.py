@@ -43,8 +43,8 @@ from formation_mpc.formations import DistanceDistanceModel, LPsiModel
 from formation_mpc.formations.graph import LEADER, FormationGraph
 from formation_mpc.leaders.base import LeaderTrack
 from formation_mpc.mpc import Avoidance, FormationMPC, MPCProblem, MPCSettings
+from formation_mpc.mpc.batch import step_many
 from formation_mpc.mpc.controller import LeaderPreview, StepInfo
-from formation_mpc.mpc.fastcall import NumericFunction
 
 __all__ = ["AVOIDANCE_ORDERS", "PARALLEL_MIN_FOLLOWERS", "TeamMPC", "TeamStepInfo", "plan_track"]
 
@@ -263,7 +263,7 @@ class TeamMPC:
             [order.index(n) if cols is not None else len(self.names) for n in self.names]
         )
         shared: dict[str, MPCProblem] = {}
-        steps: dict[str, dict[int, NumericFunction]] = {}
+        steps: dict[str, dict[Any, Any]] = {}
         self.controllers: dict[str, FormationMPC] = {}
         for lk in graph.links:
             if lk.follower not in self.followers:
@@ -479,46 +479,37 @@ class TeamMPC:
     ) -> tuple[NDArray[np.float64], list[StepInfo]]:
         """These followers' commands ``(m, 2)`` after the filter, and their diagnostics.
 
-        Each solves its problem on the numbers the step's followers share, in the order
-        given; then the safety filter checks every command (against the plans published
-        before the step, so the order changes nothing).
+        Each solves its problem on the numbers the step's followers share (the followers of
+        a link kind in one call, :func:`~formation_mpc.mpc.batch.step_many`, which gives
+        what their steps one by one give); then the safety filter checks every command
+        (against the plans published before the step, so the order changes nothing).
         """
         rows = [self._index[n] for n in names]
         shared.measure(rows)
         dist = shared.distance_rows(rows)
         clear = self._keeps_clear_of_many(rows, dist)
-        solved = [
-            self._solve(name, leader_track, shared, nearest)
-            for name, nearest in zip(names, clear, strict=True)
-        ]
-        commands = np.array([u for u, _ in solved]).reshape(-1, 2)
+        poses = shared.poses
+        solved = step_many(
+            [self.controllers[n] for n in names],
+            [poses[r][None, :] for r in rows],
+            [self._track_of(n, leader_track, shared) for n in names],
+            [shared.centres(nearest) if nearest else None for nearest in clear],
+            self.obstacles,
+        )
+        commands = np.array([u[0] for u, _ in solved]).reshape(-1, 2)
         infos = [i for _, i in solved]
         return self._filtered(names, commands, shared, infos, dist), infos
 
-    def _solve(
-        self, name: str, leader_track: LeaderTrack, shared: SharedStep, nearest: list[str]
-    ) -> tuple[NDArray[np.float64], StepInfo]:
-        """``name``'s MPC command ``(2,)`` (before the filter) and its diagnostics.
-
-        ``nearest``: the followers it keeps clear of (:meth:`keeps_clear_of`).
-        """
-        poses = shared.poses
-        lk = self._links[name]
-        refs = [leader_track if r == LEADER else shared.track(r) for r in lk.refs]
-        track = (
-            refs[0]
-            if len(refs) == 1
-            else LeaderTrack(
-                times=refs[0].times,
-                poses=np.hstack([r.poses for r in refs]),
-                inputs=np.hstack([r.inputs for r in refs]),
-            )
+    def _track_of(self, name: str, leader_track: LeaderTrack, shared: SharedStep) -> LeaderTrack:
+        """What ``name``'s problem takes as its reference: its refs' tracks side by side."""
+        refs = [leader_track if r == LEADER else shared.track(r) for r in self._links[name].refs]
+        if len(refs) == 1:
+            return refs[0]
+        return LeaderTrack(
+            times=refs[0].times,
+            poses=np.hstack([r.poses for r in refs]),
+            inputs=np.hstack([r.inputs for r in refs]),
         )
-        nb = shared.centres(nearest) if nearest else None
-        u, step_info = self.controllers[name].step_with_track(
-            poses[self._index[name]][None, :], track, neighbors=nb, obstacles=self.obstacles
-        )
-        return u[0], step_info
 
     def _filtered(
         self,

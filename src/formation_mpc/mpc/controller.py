@@ -85,6 +85,13 @@ BEST_START_FACTOR = 10.0
 #: Solver statuses of a solve that stopped short of convergence for want of time or iterations.
 _CAPPED = frozenset(("max_iterations", "time_budget"))
 
+#: What :meth:`FormationMPC._solve` returns: the first guess taken, the result, the outputs
+#: of ``finish_fn`` when the fused step made them, the bound (the constructed plan's cost and
+#: whether it ends in the region), the fault and the status.
+_Solved = tuple[
+    str, SolveResult | None, list[NDArray[np.float64]] | None, tuple[float, bool], str, str
+]
+
 #: What :meth:`FormationMPC._store_finish` returns.
 _Finished = tuple[NDArray[np.float64], NDArray[np.float64], float, NDArray[np.float64], float, bool]
 
@@ -243,10 +250,9 @@ class FormationMPC:
         keeps no state between calls, so nothing else changes.
         """
         solver = self.solver
-        if not isinstance(solver, GaussNewtonSQP) or self.settings.max_solve_time is not None:
-            return
-        if type(solver).solve is not GaussNewtonSQP.solve or "solve" in vars(solver):
+        if not self._fused_applies():
             return  # as _solve_fused: such a solver is called step by step
+        assert isinstance(solver, GaussNewtonSQP)
         prob, nf, nr = self.problem, self.model.n_followers, self.model.n_refs
         offsets = prob.quad_offsets
         # A reference robot driving along x at 0.1 m/s, the followers behind it.
@@ -375,9 +381,18 @@ class FormationMPC:
             obstacles: With avoidance: obstacles ``(m, 3)`` as ``x, y, radius``.
         """
         t_start = time.perf_counter() if t_start is None else t_start
-        prob = self.problem
-        nf = self.model.n_followers
-        p = prob.pack(
+        p = self._pack(poses, track, neighbors, obstacles)
+        return self._conclude(p, track, poses, self._solve(self._guess, p), t_start)
+
+    def _pack(
+        self,
+        poses: NDArray[np.float64],
+        track: LeaderTrack,
+        neighbors: NDArray[np.float64] | None,
+        obstacles: NDArray[np.float64] | None,
+    ) -> NDArray[np.float64]:
+        """The problem's parameters at this step (see :meth:`step_with_track`)."""
+        return self.problem.pack(
             poses,
             track.poses,
             track.inputs,
@@ -386,9 +401,26 @@ class FormationMPC:
             obstacles=obstacles,
             last_command=self.last_plan[0],
         )
+
+    def _conclude(
+        self,
+        p: NDArray[np.float64],
+        track: LeaderTrack,
+        poses: NDArray[np.float64],
+        solved: _Solved,
+        t_start: float,
+        solve_ms: float | None = None,
+    ) -> tuple[NDArray[np.float64], StepInfo]:
+        """The step's command and diagnostics from its solve (the checks and fallbacks).
+
+        ``solved`` is what :meth:`_solve` returns for ``p``; ``solve_ms`` (default: the
+        time since ``t_start``) goes into the diagnostics.
+        """
+        prob = self.problem
+        nf = self.model.n_followers
         constructed = self._guess  # eq. 13's plan for this step (the fallback's first choice)
         bound_cut = self._guess_cut
-        start, res, finish_out, bound, fault, status = self._solve(constructed, p)
+        start, res, finish_out, bound, fault, status = solved
         self.last_result = res
         plan: NDArray[np.float64] | None = None
         fallback = ""
@@ -402,9 +434,8 @@ class FormationMPC:
                 # The optimised plan clearly leaves the terminal region: prefer the
                 # constructed plan of eq. 13 if that one keeps it. (Small violations of an
                 # unconverged plan are left alone: replaying old plans for them was seen to
-                # lock a follower into a 3-step cycle.)
-                h_guess = prob.region_values(constructed, p)
-                if np.all(np.isfinite(h_guess)) and not self._outside_region(h_guess):
+                # lock a follower into a 3-step cycle.) The bound says whether it keeps it.
+                if bound[1]:
                     fault = "terminal_region"
             if not fault:
                 plan = res.u.reshape(prob.N, nf, 2)
@@ -432,7 +463,7 @@ class FormationMPC:
             cost=cost,
             iterations=0 if res is None else res.iterations,
             status=status if not fault else f"{fault}: {status}",
-            solve_ms=(time.perf_counter() - t_start) * 1e3,
+            solve_ms=(time.perf_counter() - t_start) * 1e3 if solve_ms is None else solve_ms,
             terminal_ok=terminal_ok,
             predicted_poses=pred_poses,
             predicted_errors=pred_err,
@@ -443,16 +474,7 @@ class FormationMPC:
         )
         return command, info
 
-    def _solve(
-        self, constructed: NDArray[np.float64], p: NDArray[np.float64]
-    ) -> tuple[
-        str,
-        SolveResult | None,
-        list[NDArray[np.float64]] | None,
-        tuple[float, bool],
-        str,
-        str,
-    ]:
+    def _solve(self, constructed: NDArray[np.float64], p: NDArray[np.float64]) -> _Solved:
         """Solve from the first guess: (start, result, finish outputs, bound, fault, status).
 
         The bound is the constructed plan's cost and region values; the finish outputs are
@@ -521,13 +543,9 @@ class FormationMPC:
         any fault. The call changes no state of the controller.
         """
         solver = self.solver
-        if not isinstance(solver, GaussNewtonSQP) or self.settings.max_solve_time is not None:
+        if not self._fused_applies() or not np.all(np.isfinite(p)):
             return None
-        # A subclass or an instance that replaces solve() gets it called, step by step.
-        if type(solver).solve is not GaussNewtonSQP.solve or "solve" in vars(solver):
-            return None
-        if not np.all(np.isfinite(p)):
-            return None
+        assert isinstance(solver, GaussNewtonSQP)
         try:
             rolled, _, res, finish_out, bound = solver.solve_step(
                 self._guess,
@@ -540,6 +558,14 @@ class FormationMPC:
         except Exception:  # the step by parts then retries and reports it
             return None
         return "rollout" if rolled else "eq13", res, finish_out, bound
+
+    def _fused_applies(self) -> bool:
+        """Whether a step may be taken by the solver's fused step (see :meth:`_solve_fused`)."""
+        solver = self.solver
+        if not isinstance(solver, GaussNewtonSQP) or self.settings.max_solve_time is not None:
+            return False
+        # A subclass or an instance that replaces solve() gets it called, step by step.
+        return type(solver).solve is GaussNewtonSQP.solve and "solve" not in vars(solver)
 
     def _first_guess(self, p: NDArray[np.float64]) -> tuple[NDArray[np.float64], str]:
         """The plan the solver starts from: eq. 13's, or the feed-forward roll-out if better."""

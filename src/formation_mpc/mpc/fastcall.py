@@ -11,6 +11,7 @@ that keep state between calls (qpOASES) are not shared between instances.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from typing import Any
 
 import casadi as ca
@@ -19,7 +20,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from formation_mpc.core.errors import ConfigurationError, SolverError, UsageError
 
-__all__ = ["NumericFunction"]
+__all__ = ["MappedFunction", "NumericFunction"]
 
 
 def _dense(f: ca.Function) -> ca.Function:
@@ -107,3 +108,85 @@ class NumericFunction:
     def stats(self) -> dict[str, Any]:
         """Statistics of the last evaluation (as ``Function.stats``)."""
         return dict(self._buffer.stats())
+
+
+class MappedFunction:
+    """A CasADi function evaluated at ``m`` points in one call, on NumPy buffers.
+
+    CasADi's serial ``map`` evaluates the same code at each point in turn, so a point's
+    results are those of a call of the function at its arguments, to the last bit (tested);
+    what one call saves is the Python around each call (about a quarter of the call's time
+    for the fused step of a team's follower) and the caches it cools.
+
+    Args:
+        function: The function (compiled or not; as :class:`NumericFunction`, it must keep
+            no state between evaluations, since every point shares the evaluation memory).
+        m: Number of points.
+    """
+
+    def __init__(self, function: ca.Function, m: int) -> None:
+        if m < 1:
+            raise ConfigurationError("m", f"at least 1 point, got {m}")
+        f = _dense(function)
+        self.function = function
+        self.m = m
+        self._f = f.map(m, "serial")
+        self._buffer, self._trigger = self._f.buffer()
+        # Point k's block of a mapped argument or result is row k: the map lays the points'
+        # matrices side by side, which in column-major order is one block after another.
+        self._ins = [np.zeros((m, f.nnz_in(i))) for i in range(f.n_in())]
+        self._outs = [np.zeros((m, f.nnz_out(i))) for i in range(f.n_out())]
+        self._shapes = [(f.size1_out(i), f.size2_out(i)) for i in range(f.n_out())]
+        for i, a in enumerate(self._ins):
+            self._buffer.set_arg(i, a.reshape(-1).data)  # type: ignore[call-arg]
+        for i, a in enumerate(self._outs):
+            self._buffer.set_res(i, a.reshape(-1).data)  # type: ignore[call-arg]
+
+    @property
+    def name(self) -> str:
+        """Name of the function mapped."""
+        return str(self.function.name())
+
+    def __call__(self, *args: ArrayLike | float) -> list[list[NDArray[np.float64]]]:
+        """Evaluate at ``m`` points; each argument gives every point's value of one input.
+
+        An argument is ``(m, k)``, row ``j`` point ``j``'s value of an input with ``k``
+        entries (column-major for a matrix), or one value for all points: a scalar or a
+        ``(k,)`` array.
+
+        Returns:
+            Per point, its results as :class:`NumericFunction` returns them (views of one
+            fresh array per result, which later calls do not change).
+
+        Raises:
+            UsageError: The wrong number of arguments.
+            ConfigurationError: An argument of the wrong shape.
+            SolverError: The evaluation failed (its return code).
+        """
+        if len(args) != len(self._ins):
+            raise UsageError(f"{self.name}: expected {len(self._ins)} arguments, got {len(args)}")
+        for i, (dst, a) in enumerate(zip(self._ins, args, strict=True)):
+            arr = np.asarray(a, dtype=float)
+            if arr.shape in ((), (dst.shape[1],), dst.shape):
+                dst[:] = arr
+            else:
+                raise ConfigurationError(
+                    self.name,
+                    f"input {i} ({self._f.name_in(i)}) must have shape {dst.shape} "
+                    f"or {(dst.shape[1],)}, got {arr.shape}",
+                )
+        self._trigger()
+        flag = self._buffer.ret()
+        if flag:
+            raise SolverError(f"{self.name}: evaluation failed (return code {flag})")
+        per_output = [
+            _points(a.copy(), r, c) for a, (r, c) in zip(self._outs, self._shapes, strict=True)
+        ]
+        return [list(point) for point in zip(*per_output, strict=True)]
+
+
+def _points(block: NDArray[np.float64], r: int, c: int) -> Sequence[NDArray[np.float64]]:
+    """Each point's result of shape ``(r, c)`` from its row of ``block``, as NumericFunction's."""
+    if c == 1:
+        return list(block)
+    return [row.reshape(c, r).T for row in block]

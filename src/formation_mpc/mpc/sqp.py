@@ -32,7 +32,7 @@ import ctypes
 import os
 import sys
 import time
-from collections.abc import Iterator
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -40,10 +40,13 @@ import casadi as ca
 import numpy as np
 from numpy.typing import NDArray
 
-from formation_mpc.mpc.fastcall import NumericFunction
+from formation_mpc.mpc.fastcall import MappedFunction, NumericFunction
 from formation_mpc.mpc.problem import IN_REGION_TOL, MPCProblem
 
 __all__ = ["STEP_STATUSES", "GaussNewtonSQP", "IpoptSolver", "SolveResult", "make_solver"]
+
+#: The cost of a plan and whether it ends in the terminal region (the certificate's bound).
+Bound = tuple[float, bool]
 
 #: Solver statuses by the index :meth:`GaussNewtonSQP.step_function` returns.
 STEP_STATUSES = ("max_iterations", "converged", "line_search_stalled", "qp_non_finite")
@@ -148,6 +151,7 @@ class GaussNewtonSQP:
             )
         self._called: set[str] = set()
         self._step_functions: dict[int, NumericFunction] = {}
+        self._mapped: dict[tuple[int, int], MappedFunction] = {}
         self._iteration_estimate = 0.0
         #: How many iterations the backup QP solver has had to redo.
         self.backup_calls = 0
@@ -357,9 +361,52 @@ class GaussNewtonSQP:
         """
         t0 = time.perf_counter()
         out = self.step_function(max_iterations)(guess, p, gains, float(best), factor)
+        return self._step_result(out, time.perf_counter() - t0)
+
+    def mapped_step_function(self, max_iterations: int, m: int) -> MappedFunction:
+        """:meth:`step_function` at ``m`` points in one call (made once per cap and ``m``)."""
+        key = (max_iterations, m)
+        if key not in self._mapped:
+            self._mapped[key] = MappedFunction(self.step_function(max_iterations).function, m)
+        return self._mapped[key]
+
+    def solve_steps(
+        self,
+        guesses: Sequence[NDArray[np.float64]],
+        ps: Sequence[NDArray[np.float64]],
+        gains: Sequence[NDArray[np.float64]],
+        max_iterations: int,
+        best: Sequence[bool],
+        factor: float,
+    ) -> list[tuple[bool, NDArray[np.float64], SolveResult, list[NDArray[np.float64]], Bound]]:
+        """:meth:`solve_step` of several problems, in one call of the mapped step function.
+
+        Every problem's result is the one :meth:`solve_step` returns for it, to the last bit
+        (the same code runs at each point); its ``solve_time`` is its share of the call.
+
+        Raises:
+            RuntimeError: A QP solver raised at some point; nothing was decided.
+        """
+        m = len(ps)
+        t0 = time.perf_counter()
+        points = self.mapped_step_function(max_iterations, m)(
+            np.asarray(guesses, dtype=float).reshape(m, -1),
+            np.asarray(ps, dtype=float).reshape(m, -1),
+            np.asarray(gains, dtype=float).reshape(m, -1),
+            np.asarray(best, dtype=float).reshape(m, 1),
+            factor,
+        )
+        share = (time.perf_counter() - t0) / m
+        return [self._step_result(out, share) for out in points]
+
+    @staticmethod
+    def _step_result(
+        out: list[NDArray[np.float64]], solve_time: float
+    ) -> tuple[bool, NDArray[np.float64], SolveResult, list[NDArray[np.float64]], Bound]:
+        """What :meth:`solve_step` returns, from the step function's results."""
         use_roll, start, u, it, code, J, h, history = out[:8]
         status = STEP_STATUSES[int(code[0])]
-        hist = [float(v) for v in history if not np.isnan(v)]  # NaN: no iteration
+        hist = [float(v) for v in history if v == v]  # NaN (v != v): no iteration
         J_out = float(J[0])
         failed = status.startswith("qp_") and not hist
         ok = bool(np.all(np.isfinite(u)) and np.isfinite(J_out)) and not failed
@@ -370,7 +417,7 @@ class GaussNewtonSQP:
             iterations=int(it[0]),
             status=status,
             success=ok,
-            solve_time=time.perf_counter() - t0,
+            solve_time=solve_time,
             history=hist,
         )
         bound = out[8]

@@ -1,0 +1,115 @@
+"""Several controllers' steps at once, their fused steps in one call.
+
+The followers of one link kind in a team share one problem and one fused step function
+(:mod:`formation_mpc.control.solvers`). Stepped one by one, the Python around each call of
+that function (arguments in, sixteen results out) costs about a quarter of the call.
+:func:`step_many` packs every controller's parameters, evaluates the fused steps of all the
+controllers that share one in a single call of it mapped over them
+(:meth:`~formation_mpc.mpc.sqp.GaussNewtonSQP.solve_steps`), and then runs each
+controller's checks and fallbacks exactly as :meth:`FormationMPC.step_with_track` does.
+
+The results are those of :meth:`FormationMPC.step_with_track` called on each controller in
+turn, to the last bit (tested): the map runs the same code at each point, the fused step
+keeps no state between points, and no controller's step reads another's state. A
+controller whose step the mapped call cannot take (a solver without a fused step, a time
+budget, parameters that are not finite, or a QP solver that raised anywhere in the call)
+takes it by itself, which retries and reports as a step by itself does.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Sequence
+
+import numpy as np
+from numpy.typing import NDArray
+
+from formation_mpc.core.errors import ConfigurationError
+from formation_mpc.leaders.base import LeaderTrack
+from formation_mpc.mpc.controller import BEST_START_FACTOR, FormationMPC, StepInfo, _Solved
+from formation_mpc.mpc.sqp import GaussNewtonSQP
+
+__all__ = ["step_many"]
+
+
+def step_many(
+    controllers: Sequence[FormationMPC],
+    poses: Sequence[NDArray[np.float64]],
+    tracks: Sequence[LeaderTrack],
+    neighbors: Sequence[NDArray[np.float64] | None] | None = None,
+    obstacles: NDArray[np.float64] | None = None,
+) -> list[tuple[NDArray[np.float64], StepInfo]]:
+    """:meth:`FormationMPC.step_with_track` of each controller, in one call where they share.
+
+    Args:
+        controllers: The controllers (each at most once).
+        poses: Each one's measured follower poses, ``(n_followers, 3)``.
+        tracks: Each one's reference robot(s) at its :meth:`~FormationMPC.preview_times`.
+        neighbors: Each one's neighbours' predicted centres (``None``: none), as
+            ``step_with_track`` takes them; default none for all.
+        obstacles: The obstacles, the same for all.
+
+    Returns:
+        Each controller's command and diagnostics, in the order given. A controller's
+        ``solve_ms`` is its own share: its packing and checks, and its part of the call
+        (the call's time over the controllers in it).
+
+    Raises:
+        ConfigurationError: The lists differ in length, a controller appears twice, or
+            the arguments of one controller
+            do not fit its problem (as ``step_with_track``).
+    """
+    n = len(controllers)
+    nbs: Sequence[NDArray[np.float64] | None] = [None] * n if neighbors is None else neighbors
+    if not len(poses) == len(tracks) == len(nbs) == n:
+        raise ConfigurationError(
+            "step_many",
+            f"{n} controllers, {len(poses)} poses, {len(tracks)} tracks and {len(nbs)} "
+            "neighbour sets: one of each per controller",
+        )
+    if len({id(c) for c in controllers}) != n:
+        raise ConfigurationError("controllers", "a controller appears more than once")
+    own_ms = np.zeros(n)
+    packed = []
+    for k, (c, x, track, nb) in enumerate(zip(controllers, poses, tracks, nbs, strict=True)):
+        t0 = time.perf_counter()
+        packed.append(c._pack(x, track, nb, obstacles))
+        own_ms[k] = (time.perf_counter() - t0) * 1e3
+    solved: list[_Solved | None] = [None] * n
+    groups: dict[int, list[int]] = {}
+    for k, (c, p) in enumerate(zip(controllers, packed, strict=True)):
+        if c._fused_applies() and np.all(np.isfinite(p)):
+            assert isinstance(c.solver, GaussNewtonSQP)
+            step = c.solver.step_function(c.settings.max_iterations)
+            groups.setdefault(id(step), []).append(k)
+    for rows in groups.values():
+        if len(rows) < 2:
+            continue  # by itself: the same call without the map
+        first = controllers[rows[0]]
+        assert isinstance(first.solver, GaussNewtonSQP)
+        t0 = time.perf_counter()
+        try:
+            results = first.solver.solve_steps(
+                [controllers[k]._guess for k in rows],
+                [packed[k] for k in rows],
+                [controllers[k]._K for k in rows],
+                first.settings.max_iterations,
+                [controllers[k].settings.warm_start == "best" for k in rows],
+                BEST_START_FACTOR,
+            )
+        except Exception:  # each then takes its step by itself, which retries and reports
+            continue
+        share = (time.perf_counter() - t0) * 1e3 / len(rows)
+        for k, (rolled, _, res, finish_out, bound) in zip(rows, results, strict=True):
+            solved[k] = ("rollout" if rolled else "eq13", res, finish_out, bound, "", res.status)
+            own_ms[k] += share
+    out = []
+    for k, c in enumerate(controllers):
+        t0 = time.perf_counter()
+        s = solved[k]
+        if s is None:
+            s = c._solve(c._guess, packed[k])
+        command, info = c._conclude(packed[k], tracks[k], poses[k], s, t0, 0.0)
+        info.solve_ms = own_ms[k] + (time.perf_counter() - t0) * 1e3
+        out.append((command, info))
+    return out
