@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from formation_mpc.mpc.batch import step_many
 from formation_mpc.mpc.controller import FormationMPC, LeaderPreview, StepInfo
 from formation_mpc.mpc.problem import Avoidance, MPCProblem, MPCSettings
 from formation_mpc.mpc.sqp import GaussNewtonSQP, IpoptSolver, SolveResult
@@ -16,4 +17,5 @@ __all__ = [
     "MPCSettings",
     "SolveResult",
     "StepInfo",
+    "step_many",
 ]

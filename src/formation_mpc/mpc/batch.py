@@ -41,6 +41,11 @@ def step_many(
 ) -> list[tuple[NDArray[np.float64], StepInfo]]:
     """:meth:`FormationMPC.step_with_track` of each controller, in one call where they share.
 
+    Controllers share a call when their solvers have the same fused step function: a
+    team's followers of one link kind
+    (:func:`~formation_mpc.control.solvers.follower_solver`), or controllers given one
+    solver object. The others step by themselves.
+
     Args:
         controllers: The controllers (each at most once).
         poses: Each one's measured follower poses, ``(n_followers, 3)``.
@@ -77,8 +82,9 @@ def step_many(
         own_ms[k] = (time.perf_counter() - t0) * 1e3
     solved: list[_Solved | None] = [None] * n
     groups: dict[int, list[int]] = {}
-    for k, (c, p) in enumerate(zip(controllers, packed, strict=True)):
-        if c._fused_applies() and np.all(np.isfinite(p)):
+    finite = [bool(np.isfinite(p).all()) for p in packed]
+    for k, (c, ok) in enumerate(zip(controllers, finite, strict=True)):
+        if ok and c._fused_applies():
             assert isinstance(c.solver, GaussNewtonSQP)
             step = c.solver.step_function(c.settings.max_iterations)
             groups.setdefault(id(step), []).append(k)

@@ -426,7 +426,7 @@ class FormationMPC:
         fallback = ""
         if res is not None:
             budget = self.settings.max_solve_time
-            if not res.success or not np.all(np.isfinite(res.u)):
+            if not res.success or not np.isfinite(res.u).all():
                 fault = "solver_failed"
             elif budget is not None and res.solve_time > budget:
                 fault = "time_budget"
@@ -583,7 +583,7 @@ class FormationMPC:
 
     @staticmethod
     def _outside_region(h: NDArray[np.float64], tol: float = IN_REGION_TOL) -> bool:
-        return bool(h.size) and not bool(np.all(h <= tol))
+        return bool(h.size) and not bool((h <= tol).all())
 
     def _fallback_plan(
         self, guess: NDArray[np.float64], track: LeaderTrack, poses: NDArray[np.float64]
