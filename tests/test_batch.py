@@ -43,9 +43,7 @@ INITIAL = np.array(
 
 def _team():
     av = Avoidance(safety_radius=0.3, n_neighbors=3, n_obstacles=1)
-    return TeamMPC(
-        _graph(), RobotSpec(), MPCSettings(), av, np.array([[3.0, 2.5, 0.3]]), workers=1
-    )
+    return TeamMPC(_graph(), RobotSpec(), MPCSettings(), av, np.array([[3.0, 2.5, 0.3]]), workers=1)
 
 
 def _one_by_one(controllers, poses, tracks, neighbors=None, obstacles=None):
@@ -145,3 +143,145 @@ def test_step_many_refuses_mismatched_lists_and_repeats():
         step_many([a], [INITIAL[:1], INITIAL[1:2]], [track])
     with pytest.raises(ConfigurationError, match="more than once"):
         step_many([a, a], [INITIAL[:1]] * 2, [track] * 2)
+
+
+def _controllers(kind):
+    """Controllers of one model that step_many may group, with what may differ in a group."""
+    import dataclasses
+
+    from formation_mpc.control.solvers import follower_solver
+    from formation_mpc.formations import DistanceDistanceModel, LPsiModel
+    from formation_mpc.mpc import FormationMPC, MPCProblem
+
+    robot = RobotSpec()
+    if kind == "l-l":
+        settings, model = MPCSettings(), lambda: DistanceDistanceModel(robot.d, (0.9, 0.9))
+    else:
+        settings = {
+            "l-psi": MPCSettings(),
+            "no-region": MPCSettings(terminal_region=False),
+            "structured": MPCSettings(qp="structured", horizon=3.0),
+        }[kind]
+        model = lambda: LPsiModel(robot.d, (0.5, 3 * np.pi / 4))  # noqa: E731
+    prob = MPCProblem(model(), robot, settings, compile=False)
+    shared: dict = {}
+    out = [
+        FormationMPC(
+            model(),
+            robot,
+            settings,
+            solver=follower_solver(prob, shared),
+            problem=prob,
+            guess_law=law,
+        )
+        for law in ("paper", "feedforward", "paper")
+    ]
+    # Two controllers given one solver object, one with other gains and first guesses (so
+    # a problem of its own settings).
+    one = GaussNewtonSQP(prob)
+    other = dataclasses.replace(settings, K=(0.5, 0.9), warm_start="paper")
+    out += [FormationMPC(model(), robot, other, solver=one, compile=False)]
+    out += [FormationMPC(model(), robot, settings, solver=one, problem=prob)]
+    # A time budget: the step by parts.
+    budget = dataclasses.replace(settings, max_solve_time=0.5)
+    out += [FormationMPC(model(), robot, budget, compile=False)]
+    return out
+
+
+def _state(c, u, i):
+    r = c.last_result
+    return [
+        u,
+        i.cost,
+        i.plan,
+        i.iterations,
+        i.status,
+        i.fallback,
+        i.extra["warm_start"],
+        i.certificate.as_row(),
+        i.terminal_ok,
+        i.predicted_poses,
+        i.predicted_errors,
+        c.guess,
+        c.published,
+        c.last_plan,
+        None if r is None else (r.u, r.h, r.history),
+    ]
+
+
+def _equal(a, b):
+    if isinstance(a, dict):
+        return a.keys() == b.keys() and all(_equal(a[k], b[k]) for k in a)
+    if isinstance(a, list | tuple):
+        return len(a) == len(b) and all(_equal(x, y) for x, y in zip(a, b, strict=True))
+    if isinstance(a, np.ndarray | float) or isinstance(b, np.ndarray | float):
+        return np.shape(a) == np.shape(b) and np.array_equal(a, b, equal_nan=True)
+    return a == b
+
+
+@pytest.mark.parametrize("kind", ["l-psi", "no-region", "structured", "l-l"])
+def test_step_many_is_each_step_by_itself_whatever_the_controllers_differ_in(kind, monkeypatch):
+    from formation_mpc.leaders.base import LeaderTrack
+
+    mapped, plain = _controllers(kind), _controllers(kind)
+    leader = Circle(radius=4.0, rate=0.1)
+    calls = []
+    original = GaussNewtonSQP.solve_steps
+
+    def counted(self, guesses, *args, **kw):
+        calls.append(len(guesses))
+        return original(self, guesses, *args, **kw)
+
+    monkeypatch.setattr(GaussNewtonSQP, "solve_steps", counted)
+    nf = mapped[0].model.n_followers
+    poses = [np.tile([3.6 + 0.2 * k, -0.4 - 0.1 * k, 1.5], (nf, 1)) for k in range(len(mapped))]
+    for j in range(len(poses)):
+        poses[j][:, 1] -= 0.5 * np.arange(nf)
+    for step in range(8):
+        t = 0.2 * step
+        measured = [x.copy() for x in poses]
+        if step == 2:
+            measured[1][0, 0] = np.nan  # not finite: by itself, a fallback
+        if step == 4:
+            measured[0][0, 0] = 1e200  # a QP fails inside the mapped call: all by themselves
+        tracks = []
+        for c in mapped:
+            first = leader.sample(c.preview_times(t))
+            if c.model.n_refs == 1:
+                tracks.append(first)
+            else:  # the second reference robot behind the leader's path
+                second = leader.sample(c.preview_times(t - 1.0))
+                tracks.append(
+                    LeaderTrack(
+                        times=first.times,
+                        poses=np.hstack([first.poses, second.poses]),
+                        inputs=np.hstack([first.inputs, second.inputs]),
+                    )
+                )
+        got = step_many(mapped, measured, tracks)
+        want = [c.step_with_track(x, tr) for c, x, tr in zip(plain, measured, tracks, strict=True)]
+        for c_m, c_p, (u_m, i_m), (u_p, i_p) in zip(mapped, plain, got, want, strict=True):
+            assert _equal(_state(c_m, u_m, i_m), _state(c_p, u_p, i_p))
+        poses = [arc_step(x, np.nan_to_num(u), 0.2) for x, (u, _) in zip(poses, got, strict=True)]
+    # Mapped calls were made: the followers sharing a fused step (3), and the two sharing a
+    # solver (2); the controller with a budget never joined one.
+    assert 3 in calls and 2 in calls and max(calls) == 3
+
+
+def test_a_qp_solver_that_keeps_state_is_not_mapped(monkeypatch):
+    from formation_mpc.formations import LPsiModel
+    from formation_mpc.mpc import FormationMPC, MPCProblem
+
+    robot, settings = RobotSpec(), MPCSettings()
+    model = LPsiModel(robot.d, (0.5, 3 * np.pi / 4))
+    prob = MPCProblem(model, robot, settings, compile=False)
+    one = GaussNewtonSQP(prob, qp_solver="qpoases")  # qpOASES warm-starts from its last QP
+    cs = [FormationMPC(model, robot, settings, solver=one, problem=prob) for _ in range(3)]
+
+    def refused(self, *args, **kw):
+        raise AssertionError("mapped a QP solver that keeps state")
+
+    monkeypatch.setattr(GaussNewtonSQP, "solve_steps", refused)
+    track = Circle(radius=4.0, rate=0.1).sample(cs[0].preview_times(0.0))
+    out = step_many(cs, [np.array([[3.6, -0.4, 1.5]])] * 3, [track] * 3)
+    assert all(np.isfinite(u).all() for u, _ in out)

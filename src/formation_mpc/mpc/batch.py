@@ -10,10 +10,12 @@ controller's checks and fallbacks exactly as :meth:`FormationMPC.step_with_track
 
 The results are those of :meth:`FormationMPC.step_with_track` called on each controller in
 turn, to the last bit (tested): the map runs the same code at each point, the fused step
-keeps no state between points, and no controller's step reads another's state. A
-controller whose step the mapped call cannot take (a solver without a fused step, a time
-budget, parameters that are not finite, or a QP solver that raised anywhere in the call)
-takes it by itself, which retries and reports as a step by itself does.
+keeps no state between points (its QP solver is one that keeps none), and no controller's
+step reads another's state. A controller whose step the mapped call cannot take (a solver
+without a fused step or with a replaced one, a time budget, a QP solver that keeps state,
+parameters that are not finite, or a QP solver that raised anywhere in the call, which then
+costs the call once more) takes it by itself, which retries and reports as a step by itself
+does.
 """
 
 from __future__ import annotations
@@ -27,7 +29,8 @@ from numpy.typing import NDArray
 from formation_mpc.core.errors import ConfigurationError
 from formation_mpc.leaders.base import LeaderTrack
 from formation_mpc.mpc.controller import BEST_START_FACTOR, FormationMPC, StepInfo, _Solved
-from formation_mpc.mpc.sqp import GaussNewtonSQP
+from formation_mpc.mpc.fastcall import NumericFunction
+from formation_mpc.mpc.sqp import STATELESS_QP_SOLVERS, GaussNewtonSQP
 
 __all__ = ["step_many"]
 
@@ -44,7 +47,8 @@ def step_many(
     Controllers share a call when their solvers have the same fused step function: a
     team's followers of one link kind
     (:func:`~formation_mpc.control.solvers.follower_solver`), or controllers given one
-    solver object. The others step by themselves.
+    solver object, whose QP solver keeps no state (DAQP, the default, or HPIPM). The others
+    step by themselves.
 
     Args:
         controllers: The controllers (each at most once).
@@ -58,6 +62,9 @@ def step_many(
         Each controller's command and diagnostics, in the order given. A controller's
         ``solve_ms`` is its own share: its packing and checks, and its part of the call
         (the call's time over the controllers in it).
+
+    Every controller's arguments are packed before any of them steps, so an argument that
+    does not fit leaves all of them unstepped.
 
     Raises:
         ConfigurationError: The lists differ in length, a controller appears twice, or
@@ -81,14 +88,14 @@ def step_many(
         packed.append(c._pack(x, track, nb, obstacles))
         own_ms[k] = (time.perf_counter() - t0) * 1e3
     solved: list[_Solved | None] = [None] * n
-    groups: dict[int, list[int]] = {}
-    finite = [bool(np.isfinite(p).all()) for p in packed]
-    for k, (c, ok) in enumerate(zip(controllers, finite, strict=True)):
-        if ok and c._fused_applies():
+    # By the fused step function itself (kept, so that its id is not reused meanwhile).
+    groups: dict[int, tuple[NumericFunction, list[int]]] = {}
+    for k, (c, p) in enumerate(zip(controllers, packed, strict=True)):
+        if _batchable(c) and bool(np.isfinite(p).all()):
             assert isinstance(c.solver, GaussNewtonSQP)
             step = c.solver.step_function(c.settings.max_iterations)
-            groups.setdefault(id(step), []).append(k)
-    for rows in groups.values():
+            groups.setdefault(id(step), (step, []))[1].append(k)
+    for _, rows in groups.values():
         if len(rows) < 2:
             continue  # by itself: the same call without the map
         first = controllers[rows[0]]
@@ -104,11 +111,13 @@ def step_many(
                 BEST_START_FACTOR,
             )
         except Exception:  # each then takes its step by itself, which retries and reports
-            continue
+            results = None
         share = (time.perf_counter() - t0) * 1e3 / len(rows)
+        own_ms[rows] += share
+        if results is None:
+            continue
         for k, (rolled, _, res, finish_out, bound) in zip(rows, results, strict=True):
             solved[k] = ("rollout" if rolled else "eq13", res, finish_out, bound, "", res.status)
-            own_ms[k] += share
     out = []
     for k, c in enumerate(controllers):
         t0 = time.perf_counter()
@@ -119,3 +128,24 @@ def step_many(
         info.solve_ms = own_ms[k] + (time.perf_counter() - t0) * 1e3
         out.append((command, info))
     return out
+
+
+def _batchable(c: FormationMPC) -> bool:
+    """Whether ``c``'s step may be taken in a mapped call: its fused step, unreplaced.
+
+    The fused step applies (:meth:`FormationMPC._fused_applies`), no instance or subclass
+    replaces how it is evaluated (a replaced ``solve_step`` is called by itself), and the
+    QP solver keeps no state between calls (:data:`~formation_mpc.mpc.sqp.STATELESS_QP_SOLVERS`).
+    """
+    solver = c.solver
+    if not c._fused_applies() or not isinstance(solver, GaussNewtonSQP):
+        return False
+    own = vars(solver)
+    if any(name in own for name in ("solve_step", "solve_steps", "step_function")):
+        return False
+    kind = type(solver)
+    return (
+        kind.solve_step is GaussNewtonSQP.solve_step
+        and kind.solve_steps is GaussNewtonSQP.solve_steps
+        and solver.qp_solver in STATELESS_QP_SOLVERS
+    )

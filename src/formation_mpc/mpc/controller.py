@@ -112,7 +112,9 @@ class StepInfo:
         cost: Cost ``J`` (eq. 9) of the plan applied.
         iterations: Optimizer iterations.
         status: Solver status.
-        solve_ms: Wall time spent in ``step`` (ms).
+        solve_ms: Wall time spent in ``step`` (ms); stepped with others in one call
+            (:func:`~formation_mpc.mpc.batch.step_many`), its own work and its share of
+            the call.
         terminal_ok: Whether the predicted terminal state lies in the terminal region.
         predicted_poses: Predicted follower poses at the interval ends, ``(N + 1, nf, 3)``.
         predicted_errors: Predicted formation errors at the interval ends, ``(N + 1, nz)``.
@@ -477,8 +479,10 @@ class FormationMPC:
     def _solve(self, constructed: NDArray[np.float64], p: NDArray[np.float64]) -> _Solved:
         """Solve from the first guess: (start, result, finish outputs, bound, fault, status).
 
-        The bound is the constructed plan's cost and region values; the finish outputs are
-        ``None`` unless the fused step produced them.
+        The bound is the constructed plan's cost and whether it ends in the terminal region
+        (every value at most ``IN_REGION_TOL``; the fallback to that plan, and the
+        certificate, go by it); the finish outputs are ``None`` unless the fused step
+        produced them.
         """
         if (fused := self._solve_fused(p)) is not None:
             start, res, finish_out, bound = fused

@@ -155,8 +155,8 @@ class MappedFunction:
         ``(k,)`` array.
 
         Returns:
-            Per point, its results as :class:`NumericFunction` returns them (views of one
-            fresh array per result, which later calls do not change).
+            Per point, its results as :class:`NumericFunction` returns them (a vector as a
+            view of one fresh array per result, which later calls do not change).
 
         Raises:
             UsageError: The wrong number of arguments.
@@ -189,4 +189,4 @@ def _points(block: NDArray[np.float64], r: int, c: int) -> Sequence[NDArray[np.f
     """Each point's result of shape ``(r, c)`` from its row of ``block``, as NumericFunction's."""
     if c == 1:
         return list(block)
-    return [row.reshape(c, r).T for row in block]
+    return [row.reshape(c, r).T.copy() for row in block]

@@ -43,10 +43,21 @@ from numpy.typing import NDArray
 from formation_mpc.mpc.fastcall import MappedFunction, NumericFunction
 from formation_mpc.mpc.problem import IN_REGION_TOL, MPCProblem
 
-__all__ = ["STEP_STATUSES", "GaussNewtonSQP", "IpoptSolver", "SolveResult", "make_solver"]
+__all__ = [
+    "STATELESS_QP_SOLVERS",
+    "STEP_STATUSES",
+    "GaussNewtonSQP",
+    "IpoptSolver",
+    "SolveResult",
+    "make_solver",
+]
 
 #: The cost of a plan and whether it ends in the terminal region (the certificate's bound).
 Bound = tuple[float, bool]
+
+#: QP plugins that keep no state between calls: with them, a step's result does not depend
+#: on what the solver solved before (needed to solve several problems in one call).
+STATELESS_QP_SOLVERS = frozenset(("daqp", "hpipm"))
 
 #: Solver statuses by the index :meth:`GaussNewtonSQP.step_function` returns.
 STEP_STATUSES = ("max_iterations", "converged", "line_search_stalled", "qp_non_finite")
@@ -63,7 +74,8 @@ class SolveResult:
         iterations: Iterations spent.
         status: ``"converged"``, ``"max_iterations"``, ``"time_budget"`` or a solver message.
         success: Whether the plan is usable (finite, and the solver did not fail).
-        solve_time: Wall time in the solver (s).
+        solve_time: Wall time in the solver (s); of a call for several problems
+            (:meth:`GaussNewtonSQP.solve_steps`), this one's share of it.
         history: Merit value after each iteration.
     """
 
@@ -139,6 +151,8 @@ class GaussNewtonSQP:
         self.problem = problem
         self.reg = regularization
         self.penalty = penalty
+        #: The QP plugin of the iterations.
+        self.qp_solver = qp_solver
         self.tol = tol
         self._n = problem.n_u
         self._nh = problem.n_h
@@ -382,7 +396,9 @@ class GaussNewtonSQP:
         """:meth:`solve_step` of several problems, in one call of the mapped step function.
 
         Every problem's result is the one :meth:`solve_step` returns for it, to the last bit
-        (the same code runs at each point); its ``solve_time`` is its share of the call.
+        (the same code runs at each point), provided the QP solver keeps no state between
+        calls (:data:`STATELESS_QP_SOLVERS`; qpOASES warm-starts from its last QP); its
+        ``solve_time`` is its share of the call.
 
         Raises:
             RuntimeError: A QP solver raised at some point; nothing was decided.
