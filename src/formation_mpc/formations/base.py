@@ -126,6 +126,20 @@ class FormationModel(ABC):
     state_names: tuple[str, ...] = ()
     #: Which formation states are angles (rad); the others are distances (m).
     angle_states: tuple[bool, ...] = ()
+    #: A model whose pattern holds two mirror-image slots (a two-distance link) keeps its
+    #: follower this far (m) on the side of the reference line it is on at the start of
+    #: each horizon (see :meth:`side_offset`); 0: no such term.
+    side_margin: float = 0.0
+    #: The weight of that term (per m^2 s).
+    side_weight: float = 0.0
+
+    def side_offset(self, leader: ca.SX, poses: ca.SX) -> ca.SX | None:
+        """Signed offset (m) of the follower from the line its mirror-image slots share.
+
+        ``None`` for a model with one slot (the default). A model with :attr:`side_margin`
+        returns it for the problem's side-keeping term.
+        """
+        return None
 
     def __init__(self, d: float, desired: ArrayLike) -> None:
         """Check ``d`` and the desired pattern, and build the model's functions.

@@ -15,6 +15,18 @@ z'(P - SK)z + z'SF u_refs``; the terminal region ``l~_ak cos psi_ak <= 0``,
 ``l~_bk cos psi_bk <= 0`` makes the last term non-positive for ``v_a, v_b >= 0``, the
 analogue of the paper's eq. 27. The pattern fixes ``k`` up to a mirror image across the line
 through ``a`` and ``b``.
+
+Where ``a`` and ``b`` drift further apart than ``l_ak + l_bk`` (a tight turn can do it), no
+slot exists: the two mirror slots merge on the line through ``a`` and ``b``, where ``G`` is
+singular and the distances no longer say on which side the follower belongs. Left to the
+distances alone, the follower then sits on the line and its speed goes bang-bang as each
+plan tips it to one side or the other (measured: ``v`` between 0 and 0.55 m/s from step to
+step, the hand point crossing the line four times in 1 s). So the problem keeps it
+:attr:`~DistanceDistanceModel.side_margin` on the side it is on at the start of each horizon,
+with a soft penalty like the avoidance terms': zero wherever the follower is further than
+that from the line (every slot of a pattern the feasibility check passes, which sits 0.1 m
+or more off it, is unchanged), and where no slot exists it holds the nearest reachable
+point on its own side, to which it returns once the slot exists again.
 """
 
 from __future__ import annotations
@@ -35,6 +47,17 @@ class DistanceDistanceModel(FormationModel):
     n_region = 2
     state_names = ("l_a", "l_b")
     angle_states = (False, False)
+    side_margin = 0.05
+    side_weight = 10.0
+
+    def side_offset(self, leader: ca.SX, poses: ca.SX) -> ca.SX:
+        """Signed distance (m) of the hand point from the line ``a -> b``, left positive."""
+        d = self.d
+        hx = poses[0] + d * ca.cos(poses[2])
+        hy = poses[1] + d * ca.sin(poses[2])
+        ex, ey = leader[3] - leader[0], leader[4] - leader[1]
+        norm = ca.fmax(ca.sqrt(ex * ex + ey * ey), 1e-9)  # a and b at one point: no line
+        return (ex * (hy - leader[1]) - ey * (hx - leader[0])) / norm
 
     def symbolic(
         self, leader: ca.SX, poses: ca.SX, leader_u: ca.SX, desired: ca.SX

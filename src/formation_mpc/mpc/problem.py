@@ -571,6 +571,10 @@ class MPCProblem:
         node_z = [z0]
         first_interval: list[ca.SX] = []  # z at the start, middle and end of the first interval
         residuals.append(np.sqrt(simpson[0]) * sqrtP * z0)
+        # The side of the reference line the follower is on now, which the plan keeps (a
+        # model with mirror-image slots; see FormationModel.side_margin).
+        offset0 = m.side_offset(leader_q[0], poses) if m.side_margin > 0 else None
+        side = None if offset0 is None else ca.sign(offset0)
         for n in range(N):
             un = u[n * nu : (n + 1) * nu]
             mids, ends = [], []
@@ -592,6 +596,12 @@ class MPCProblem:
                     avoid.append(
                         self._avoidance_residuals(pk, parts["nb_q"][k], parts["obst"], simpson[k])
                     )
+            if side is not None:
+                for k, pk in ((2 * n + 1, mid), (2 * n + 2, poses)):
+                    offset = m.side_offset(leader_q[k], pk)
+                    assert offset is not None
+                    gap = ca.fmax(0.0, m.side_margin - side * offset)
+                    avoid.append(np.sqrt(m.side_weight * simpson[k]) * gap)
             node_poses.append(poses)
             node_z.append(z_end)
         residuals.append(sqrtS * node_z[-1])

@@ -1,0 +1,71 @@
+"""A two-distance link whose slot stops existing holds its side instead of chattering.
+
+Reference robots ``a`` and ``b`` drive side by side at 0.2 m/s; the gap between them widens
+from 0.8 m to 1.06 m, beyond the 1.0 m that the link's two 0.5 m distances can span, and
+closes again. While no slot exists the two mirror-image slots have merged on the line
+through ``a`` and ``b``.
+"""
+
+import numpy as np
+import pytest
+
+from formation_mpc.core.robot import RobotSpec, arc_step
+from formation_mpc.formations import DistanceDistanceModel
+from formation_mpc.leaders.base import LeaderTrack
+from formation_mpc.mpc import FormationMPC, MPCSettings
+from formation_mpc.results.chatter import chatter_steps
+
+ROBOT = RobotSpec()
+SPEED = 0.2
+
+
+def _gap(t):
+    return 0.8 + 0.26 * np.exp(-(((np.asarray(t) - 12.0) / 3.0) ** 2))
+
+
+def _track(c, t):
+    ts = c.preview_times(t)
+    a = np.column_stack([SPEED * ts, _gap(ts) / 2, 0 * ts])
+    b = np.column_stack([SPEED * ts, -_gap(ts) / 2, 0 * ts])
+    inputs = np.tile([SPEED, 0.0, SPEED, 0.0], (len(ts), 1))
+    return LeaderTrack(times=ts, poses=np.hstack([a, b]), inputs=inputs)
+
+
+def _run(steps=130):
+    """The follower's signed offset along the drive (its hand point ahead of a-b: > 0)."""
+    c = FormationMPC(
+        DistanceDistanceModel(ROBOT.d, (0.5, 0.5)), ROBOT, MPCSettings(), compile=False
+    )
+    pose = np.array([[-0.4, 0.0, 0.0]])  # its slot, 0.3 m behind the pair
+    ahead, commands, times = [], [], []
+    for k in range(steps):
+        t = 0.2 * k
+        u, _ = c.step_with_track(pose, _track(c, t))
+        ahead.append(pose[0, 0] + ROBOT.d * np.cos(pose[0, 2]) - SPEED * t)
+        commands.append(u[0])
+        times.append(t)
+        pose = arc_step(pose, u, 0.2)
+    return np.array(times), np.array(ahead), np.array(commands)
+
+
+def test_the_follower_holds_its_side_where_no_slot_exists():
+    times, ahead, commands = _run()
+    assert _gap(times).max() > 1.05  # the slot does stop existing
+    # Always behind the pair (on its side), by the margin (5 cm, 1 mm for the soft term's
+    # give) while no slot exists, and back at the slot (0.3 m behind, to 1 mm) at the end.
+    margin = DistanceDistanceModel.side_margin
+    assert np.all(ahead < 0)
+    assert np.all(ahead[_gap(times) > 1.0] < -(margin - 1e-3))
+    assert ahead[-1] == pytest.approx(-0.3, abs=1e-3)
+    # No sustained oscillation of the commands (the measure of metrics.json).
+    limits = {"v_max": ROBOT.v_max, "v_min": ROBOT.v_min, "w_max": ROBOT.w_max}
+    assert not chatter_steps(commands, limits).any()
+
+
+def test_without_the_side_term_it_sits_on_the_line_and_chatters(monkeypatch):
+    # What the term is for: the distances alone leave the follower crossing the line.
+    monkeypatch.setattr(DistanceDistanceModel, "side_margin", 0.0)
+    _, ahead, commands = _run()
+    crossings = np.count_nonzero(np.diff(np.sign(ahead)) != 0)
+    assert crossings >= 2
+    assert np.abs(np.diff(commands[:, 0])).max() > 0.4  # v jumps by half its range
