@@ -69,3 +69,30 @@ def test_without_the_side_term_it_sits_on_the_line_and_chatters(monkeypatch):
     crossings = np.count_nonzero(np.diff(np.sign(ahead)) != 0)
     assert crossings >= 2
     assert np.abs(np.diff(commands[:, 0])).max() > 0.4  # v jumps by half its range
+
+
+def test_a_slot_nearer_the_line_than_the_margin_is_warned_of():
+    from formation_mpc.formations.feasibility import check_feasibility
+    from formation_mpc.formations.graph import FormationGraph
+    from formation_mpc.formations.patterns import make_pattern
+    from formation_mpc.leaders import Line
+
+    # A diamond's back slot sits s / sqrt(2) - d behind the line through its left and right
+    # robots' centres (the pattern needs s > 2 d): 0.145 - 0.1 = 0.045 m at s = 0.205 m,
+    # within the 5 cm the link keeps.
+    graph = FormationGraph(tuple(make_pattern("diamond", 3, 0.205, ROBOT.d)))
+    warnings = [
+        w
+        for w in check_feasibility(graph, Line(heading=0.0, speed=0.3), ROBOT, 10.0)
+        if w.kind == "near_line"
+    ]
+    assert [w.robot for w in warnings] == ["f3"]
+    assert warnings[0].value == pytest.approx(0.205 / np.sqrt(2) - ROBOT.d, abs=1e-6)
+    assert "keeps it 0.05 m off that line" in warnings[0].message
+    # At s = 0.5 m it sits 0.25 m behind: nothing to warn of.
+    graph = FormationGraph(tuple(make_pattern("diamond", 3, 0.5, ROBOT.d)))
+    assert not [
+        w
+        for w in check_feasibility(graph, Line(heading=0.0, speed=0.3), ROBOT, 10.0)
+        if w.kind == "near_line"
+    ]

@@ -23,10 +23,13 @@ distances alone, the follower then sits on the line and its speed goes bang-bang
 plan tips it to one side or the other (measured: ``v`` between 0 and 0.55 m/s from step to
 step, the hand point crossing the line four times in 1 s). So the problem keeps it
 :attr:`~DistanceDistanceModel.side_margin` on the side it is on at the start of each horizon,
-with a soft penalty like the avoidance terms': zero wherever the follower is further than
-that from the line (every slot of a pattern the feasibility check passes, which sits 0.1 m
-or more off it, is unchanged), and where no slot exists it holds the nearest reachable
-point on its own side, to which it returns once the slot exists again.
+with a soft penalty like the avoidance terms' (weight
+:attr:`~DistanceDistanceModel.side_weight`): zero wherever the follower is further than that
+from the line, so a slot further off is unchanged (a diamond's back slot, for one, sits
+``s / sqrt(2) - d`` off it: 0.25 m at the default ``d = 0.1`` and 0.5 m spacing), and where
+no slot exists it holds the nearest reachable point on its own side, to which it returns once
+the slot exists again. A slot nearer the line than the margin is held at the margin; the
+feasibility check warns of one (``near_line``).
 """
 
 from __future__ import annotations

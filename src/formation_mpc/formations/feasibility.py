@@ -55,6 +55,7 @@ from numpy.typing import NDArray
 
 from formation_mpc.core.errors import ConfigurationError
 from formation_mpc.core.robot import RobotSpec
+from formation_mpc.formations.dd import DistanceDistanceModel
 from formation_mpc.formations.graph import LEADER, FormationGraph, Link
 from formation_mpc.formations.patterns import LL_SINGULARITY, choose_side, circle_points
 from formation_mpc.leaders.base import Leader
@@ -78,10 +79,11 @@ class FeasibilityWarning:
         robot: The follower's name.
         message: What it would need, e.g. ``"f9 would need v = 0.93 m/s > v_max = 0.8 m/s at
             t = 12.3 s"``.
-        kind: ``"v_max"``, ``"v_min"``, ``"backwards"``, ``"w_max"`` or ``"placement"`` (an l-l
-            slot whose circles miss or touch).
+        kind: ``"v_max"``, ``"v_min"``, ``"backwards"``, ``"w_max"``, ``"placement"`` (an l-l
+            slot whose circles miss or touch) or ``"near_line"`` (an l-l slot nearer the
+            line through its refs than the link keeps its follower from it).
         value: The required value at that time (m/s or rad/s; for ``"placement"`` how far the
-            circles miss, m).
+            circles miss, m; for ``"near_line"`` the slot's distance from the line, m).
     """
 
     time: float
@@ -131,7 +133,7 @@ def _hand(
     hand = left if choose_side(left[0], right[0], 0.0) > 0 else right
     bad = _first((gap > 1e-9) | (sine < LL_SINGULARITY))
     if bad is None:
-        return hand, None
+        return hand, _near_line(lk, centre[a], centre[b], hand)
     miss = float(gap[bad])
     what = (
         f"its circles about {a} and {b} miss by {miss:.3g} m"
@@ -149,6 +151,37 @@ def _hand(
         )
 
     return hand, problem
+
+
+def _near_line(
+    lk: Link, a: NDArray[np.float64], b: NDArray[np.float64], hand: NDArray[np.float64]
+) -> Callable[..., FeasibilityWarning] | None:
+    """A placement problem if the slot comes nearer the line through the refs than the margin.
+
+    A two-distance link keeps its follower ``DistanceDistanceModel.side_margin`` off that
+    line (the side it is on), so a slot nearer to it is held that far off instead.
+    """
+    margin = DistanceDistanceModel.side_margin
+    ab = b - a
+    norm = np.maximum(np.hypot(ab[:, 0], ab[:, 1]), 1e-12)
+    off = np.abs(ab[:, 0] * (hand[:, 1] - a[:, 1]) - ab[:, 1] * (hand[:, 0] - a[:, 0])) / norm
+    near = _first(off < margin)
+    if near is None:
+        return None
+    ra, rb = lk.refs
+
+    def problem(t: NDArray[np.float64]) -> FeasibilityWarning:
+        return FeasibilityWarning(
+            float(t[near]),
+            lk.follower,
+            f"{lk.follower}'s slot sits {off[near]:.3g} m from the line through {ra}'s and "
+            f"{rb}'s centres at {_t(t[near])}; its l-l link keeps it {margin:g} m off that "
+            "line (on its side), so it holds that much off it there",
+            "near_line",
+            float(off[near]),
+        )
+
+    return problem
 
 
 def _centre(
