@@ -96,3 +96,24 @@ def test_a_slot_nearer_the_line_than_the_margin_is_warned_of():
         for w in check_feasibility(graph, Line(heading=0.0, speed=0.3), ROBOT, 10.0)
         if w.kind == "near_line"
     ]
+
+
+@pytest.mark.parametrize(
+    ("gap", "distances", "gate"),
+    [
+        (0.80, (0.5, 0.5), 0.0),  # the slots well apart: the term is off
+        (0.90, (0.5, 0.5), 0.0),  # 10 cm before the circles touch: still off
+        (0.95, (0.5, 0.5), 0.5),  # ramping in
+        (1.00, (0.5, 0.5), 1.0),  # touching
+        (1.10, (0.5, 0.5), 1.0),  # no slot
+        (0.60, (0.7, 0.2), 0.0),  # within |l_a - l_b| .. l_a + l_b
+        (0.45, (0.7, 0.2), 1.0),  # one circle inside the other: no slot either
+    ],
+)
+def test_the_side_term_acts_only_where_the_slots_merge(gap, distances, gate):
+    import casadi as ca
+
+    model = DistanceDistanceModel(ROBOT.d, distances)
+    refs = ca.DM([0.0, 0.0, 0.3, 0.0, gap, -0.2])  # a's and b's poses; headings do not count
+    value = float(model.side_gate(refs, ca.DM(distances)))
+    assert value == pytest.approx(gate, abs=1e-12)

@@ -24,12 +24,16 @@ plan tips it to one side or the other (measured: ``v`` between 0 and 0.55 m/s fr
 step, the hand point crossing the line four times in 1 s). So the problem keeps it
 :attr:`~DistanceDistanceModel.side_margin` on the side it is on at the start of each horizon,
 with a soft penalty like the avoidance terms' (weight
-:attr:`~DistanceDistanceModel.side_weight`): zero wherever the follower is further than that
-from the line, so a slot further off is unchanged (a diamond's back slot, for one, sits
-``s / sqrt(2) - d`` off it: 0.25 m at the default ``d = 0.1`` and 0.5 m spacing), and where
-no slot exists it holds the nearest reachable point on its own side, to which it returns once
-the slot exists again. A slot nearer the line than the margin is held at the margin; the
-feasibility check warns of one (``near_line``).
+:attr:`~DistanceDistanceModel.side_weight`), only where the slots are about to merge or
+have (:meth:`~DistanceDistanceModel.side_gate`: the refs within ``2 side_margin`` of the
+distance at which the circles touch, or beyond it). Where no slot exists the follower holds
+the nearest reachable point on its own side, to which it returns once the slot exists
+again. The term is zero wherever the follower is further than the margin from the line or
+the slots are well apart, so a follower that obstacles or neighbours push towards the line
+of a slot that exists is left to the distances (gated so: ungated, the term fought the
+avoidance terms in ``team-stress-12``'s squeezes and doubled its chatter). A slot nearer
+the line than the margin is held at the margin; the feasibility check warns of one
+(``near_line``).
 """
 
 from __future__ import annotations
@@ -52,6 +56,18 @@ class DistanceDistanceModel(FormationModel):
     angle_states = (False, False)
     side_margin = 0.05
     side_weight = 10.0
+
+    def side_gate(self, leader: ca.SX, desired: ca.SX) -> ca.SX:
+        """1 where no slot exists (``D`` outside ``[|l_a - l_b|, l_a + l_b]``), 0 within it.
+
+        ``D`` is the distance between the refs' centres; the gate ramps linearly over the
+        last ``2 side_margin`` before either end, where the slots are about to merge.
+        """
+        ex, ey = leader[3] - leader[0], leader[4] - leader[1]
+        D = ca.sqrt(ex * ex + ey * ey)
+        beyond = ca.fmax(D - (desired[0] + desired[1]), ca.fabs(desired[0] - desired[1]) - D)
+        ramp = 2.0 * self.side_margin
+        return ca.fmin(1.0, ca.fmax(0.0, (beyond + ramp) / ramp))
 
     def side_offset(self, leader: ca.SX, poses: ca.SX) -> ca.SX:
         """Signed distance (m) of the hand point from the line ``a -> b``, left positive."""

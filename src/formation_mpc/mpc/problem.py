@@ -599,9 +599,10 @@ class MPCProblem:
             if side is not None:
                 for k, pk in ((2 * n + 1, mid), (2 * n + 2, poses)):
                     offset = m.side_offset(leader_q[k], pk)
-                    assert offset is not None
+                    gate = m.side_gate(leader_q[k], desired)
+                    assert offset is not None and gate is not None
                     gap = ca.fmax(0.0, m.side_margin - side * offset)
-                    avoid.append(np.sqrt(m.side_weight * simpson[k]) * gap)
+                    avoid.append(np.sqrt(m.side_weight * simpson[k]) * gate * gap)
             node_poses.append(poses)
             node_z.append(z_end)
         residuals.append(sqrtS * node_z[-1])
