@@ -92,7 +92,7 @@ def test_the_paper_scenarios_do_not_chatter(name):
 
 def test_teams_with_avoidance_default_to_the_rate_penalty():
     from formation_mpc.scenarios import load_scenario
-    from formation_mpc.scenarios.team import DEFAULT_TEAM_RATE_WEIGHT
+    from formation_mpc.scenarios.team import DEFAULT_TEAM_RATE_WEIGHT, DEFAULT_TEAM_START_FACTOR
     from formation_mpc.scenarios.team_checks import team_mpc
 
     # A paper scenario's mpc section gives no rate_weight (team-wedge-10 gives its own).
@@ -100,11 +100,19 @@ def test_teams_with_avoidance_default_to_the_rate_penalty():
     assert "rate_weight" not in wedge.mpc.model_fields_set
     data = {"model": "team", "safety_radius": 0.3, "obstacles": ()}
     filled = team_mpc(wedge.mpc, data)
-    assert filled.rate_weight == DEFAULT_TEAM_RATE_WEIGHT
+    assert filled.rate_weight == DEFAULT_TEAM_RATE_WEIGHT == (0.1, 0.05)
     assert filled.settings().rate_weight == DEFAULT_TEAM_RATE_WEIGHT
+    # ... and to steps that start from the better of the shifted plan and the roll-out.
+    assert filled.start_factor == DEFAULT_TEAM_START_FACTOR == 1.0
+    assert filled.settings().start_factor == 1.0
+    assert wedge.mpc.settings().start_factor == 10.0  # the paper's scenarios keep 10
     assert team_mpc(wedge.mpc, {**data, "safety_radius": None}) is wedge.mpc  # no avoidance
     obstacles_only = {**data, "safety_radius": None, "obstacles": ({"center": [0, 0]},)}
     assert team_mpc(wedge.mpc, obstacles_only).rate_weight == DEFAULT_TEAM_RATE_WEIGHT
     assert team_mpc(wedge.mpc, {**data, "model": "l-psi"}) is wedge.mpc  # the paper's cost
     given = wedge.mpc.model_copy(update={"rate_weight": (0.0, 0.0)})
-    assert team_mpc(given, data) is given  # a value given is kept, even zero
+    kept = team_mpc(given, data)
+    assert kept.rate_weight == (0.0, 0.0)  # a value given is kept, even zero
+    assert kept.start_factor == DEFAULT_TEAM_START_FACTOR  # the other one filled in
+    both = given.model_copy(update={"start_factor": 10.0})
+    assert team_mpc(both, data) is both

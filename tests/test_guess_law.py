@@ -9,6 +9,7 @@ capped iterations never build on each other. The feed-forward tail keeps the shi
 (``benchmarks/bench_horizon.py`` measures both against the converged closed loop).
 """
 
+import numpy as np
 import pytest
 from pydantic import ValidationError
 
@@ -109,3 +110,23 @@ def test_the_long_horizon_defaults_land_on_the_converged_closed_loop():
         if key == "long":
             assert (ctrl.guess_law, ctrl.solver.penalty) == ("feedforward", 1.0)
     assert costs["long"] == pytest.approx(costs["converged"], rel=1e-2)
+
+
+def test_start_factor_is_checked_and_decides_which_first_guess_a_step_takes():
+    from formation_mpc.core.errors import ConfigurationError
+    from formation_mpc.mpc import MPCSettings
+
+    for bad in (0.5, float("nan"), float("inf")):
+        with pytest.raises(ConfigurationError, match=r"mpc.start_factor: must be >= 1"):
+            MPCSettings(start_factor=bad)
+    # At fig. 2's first step the roll-out is ten times better than the zero first guess; at
+    # the next two (same poses, so the shifted plan is good) better, but not ten times: with
+    # 10 those start from the constructed plan, with 1 from the roll-out (measured).
+    sc = load_scenario("paper-fig2")
+    leader, poses = sc.build_leader(), np.asarray(sc.initial_poses, dtype=float)
+    starts = {}
+    for factor in (10.0, 1.0):
+        c = build_controller(sc, start_factor=factor)
+        starts[factor] = [c.step(0.2 * k, poses, leader)[1].extra["warm_start"] for k in range(3)]
+    assert starts[10.0] == ["rollout", "eq13", "eq13"]
+    assert starts[1.0] == ["rollout", "rollout", "rollout"]

@@ -62,22 +62,31 @@ def _before_the_gap(res, t0=8.0, t1=18.0):
 
 
 def test_obstacle_gap_holds_the_wedge_still_before_the_gap(runs):
-    # Between the start transient and the gap the wedge drives straight: with the default
-    # avoidance order every link is exact and every turn rate constant (measured 2.2e-9 m,
-    # 4.5e-9 rad and a spread of 2.5e-6 rad/s). Bounds: 1e-6 m and rad, far below the
-    # thresholds and far above the solver's accuracy, and a hundredth of a rad/s.
-    l_err, psi_err, w_spread = _before_the_gap(run(runs, "team-obstacle-gap"))
-    assert l_err < 1e-6 and psi_err < 1e-6 and w_spread < 0.01
+    # Between the start transient and the gap the wedge drives straight and settles onto it:
+    # with the teams' penalty on turn-rate changes the last approach is slow, the errors
+    # shrinking about four times every 2 s (measured over [14, 18) s: 8.5e-6 m, 4.4e-6 rad,
+    # a turn-rate spread of 8.8e-5 rad/s). Bounds: 2e-5 m and rad, twice those and far
+    # below the settling thresholds, and a thousandth of a rad/s.
+    l_err, psi_err, w_spread = _before_the_gap(run(runs, "team-obstacle-gap"), 14.0, 18.0)
+    assert l_err < 2e-5 and psi_err < 2e-5 and w_spread < 1e-3
 
 
-def test_mutual_avoidance_locks_a_follower_pair_in_a_cycle():
+def test_mutual_avoidance_locks_a_follower_pair_in_a_cycle_unless_steps_take_the_roll_out():
     # Why "priority" is the default: when f3 and its follower f5 both avoid each other's
-    # published plans, each reacts to the other's last reaction, and the pair settles into
-    # a two-step cycle instead of the formation (measured 7.8 mm and 0.035 rad off, turn
-    # rate swinging 0.60 rad/s). Bounds at a tenth of those leave a wide margin on the claim.
-    sc = load_scenario("team-obstacle-gap").replace(avoidance_order="mutual", duration=18.0)
-    l_err, psi_err, w_spread = _before_the_gap(simulate(sc))
-    assert l_err > 7.8e-4 and psi_err > 3.5e-3 and w_spread > 0.06
+    # published plans, each reacts to the other's last reaction. With the paper's choice of
+    # first guess (start_factor 10) and a penalty on speed changes only, the pair settles into
+    # a cycle instead of the formation (measured 0.084 m and 0.064 rad off, turn rate
+    # swinging 0.20 rad/s over [8, 18) s; "priority": 1.7e-7 m). Bounds at a tenth of those.
+    base = load_scenario("team-obstacle-gap").replace(avoidance_order="mutual", duration=18.0)
+    paper_start = base.replace({"mpc.rate_weight": [0.1, 0.0], "mpc.start_factor": 10.0})
+    l_err, psi_err, w_spread = _before_the_gap(simulate(paper_start))
+    assert l_err > 8.4e-3 and psi_err > 6.4e-3 and w_spread > 0.02
+    # The teams' default, every step from the better of the shifted plan and the roll-out,
+    # breaks the cycle: the same closed loop as "priority" there (to 1e-9 m; measured equal).
+    mutual = _before_the_gap(simulate(base))
+    priority = _before_the_gap(simulate(base.replace(avoidance_order="priority")))
+    assert np.allclose(mutual, priority, rtol=0.0, atol=1e-9)
+    assert mutual[0] < 1e-3  # and that closed loop holds the links (0.67 mm, see above)
 
 
 def test_team_paper_fig2_is_the_paper_run(runs):

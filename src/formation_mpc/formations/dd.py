@@ -56,6 +56,8 @@ class DistanceDistanceModel(FormationModel):
     angle_states = (False, False)
     side_margin = 0.05
     side_weight = 10.0
+    #: Over how much (m) of the refs' distance before the circles touch the term ramps in.
+    side_ramp = 0.1
 
     def side_gate(self, leader: ca.SX, desired: ca.SX) -> ca.SX:
         """1 where no slot exists (``D`` outside ``[|l_a - l_b|, l_a + l_b]``), 0 within it.
@@ -66,7 +68,7 @@ class DistanceDistanceModel(FormationModel):
         ex, ey = leader[3] - leader[0], leader[4] - leader[1]
         D = ca.sqrt(ex * ex + ey * ey)
         beyond = ca.fmax(D - (desired[0] + desired[1]), ca.fabs(desired[0] - desired[1]) - D)
-        ramp = 2.0 * self.side_margin
+        ramp = self.side_ramp
         return ca.fmin(1.0, ca.fmax(0.0, (beyond + ramp) / ramp))
 
     def side_offset(self, leader: ca.SX, poses: ca.SX) -> ca.SX:

@@ -28,7 +28,7 @@ from numpy.typing import NDArray
 
 from formation_mpc.core.errors import ConfigurationError
 from formation_mpc.leaders.base import LeaderTrack
-from formation_mpc.mpc.controller import BEST_START_FACTOR, FormationMPC, StepInfo, _Solved
+from formation_mpc.mpc.controller import FormationMPC, StepInfo, _Solved
 from formation_mpc.mpc.fastcall import NumericFunction
 from formation_mpc.mpc.sqp import STATELESS_QP_SOLVERS, GaussNewtonSQP
 
@@ -108,7 +108,7 @@ def step_many(
                 [controllers[k]._K for k in rows],
                 first.settings.max_iterations,
                 [controllers[k].settings.warm_start == "best" for k in rows],
-                BEST_START_FACTOR,
+                [controllers[k].settings.start_factor for k in rows],
             )
         except Exception:  # each then takes its step by itself, which retries and reports
             results = None

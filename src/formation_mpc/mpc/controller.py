@@ -8,7 +8,8 @@ this guess; it never drives a robot. The very first guess is zero input.
 
 With ``warm_start="best"`` (the default) the solver starts instead from a roll-out of the
 feed-forward law ``G^-1 (F u_ref + K z)`` when that plan's merit is
-:data:`BEST_START_FACTOR` times lower than the eq. 13 plan's. On the paper's scenarios this
+``settings.start_factor`` (:data:`BEST_START_FACTOR`, 10, by default) times lower than the
+eq. 13 plan's. On the paper's scenarios this
 changes the closed-loop cost by at most 0.01% (measured); off them it frees the closed loop
 from a poor local minimum that the eq. 13 plan can otherwise hold it in (see the tests).
 
@@ -78,7 +79,8 @@ REGION_FALLBACK_TOL = 1e-3
 _log = logging.getLogger(__name__)
 
 #: With warm_start="best", the roll-out replaces the eq. 13 plan as the first guess only when
-#: its merit is this many times lower (a trapped eq. 13 plan is orders of magnitude worse).
+#: its merit is this many times lower (a trapped eq. 13 plan is orders of magnitude worse):
+#: the default of ``MPCSettings.start_factor``.
 BEST_START_FACTOR = 10.0
 
 
@@ -270,7 +272,7 @@ class FormationMPC:
                 self._K,
                 self.settings.max_iterations,
                 self.settings.warm_start == "best",
-                BEST_START_FACTOR,
+                self.settings.start_factor,
             )
         except Exception:  # a warm-up only: the first step reports any real fault
             _log.debug("the controller's warm-up evaluation failed", exc_info=True)
@@ -557,7 +559,7 @@ class FormationMPC:
                 self._K,
                 self.settings.max_iterations,
                 self.settings.warm_start == "best",
-                BEST_START_FACTOR,
+                self.settings.start_factor,
             )
         except Exception:  # the step by parts then retries and reports it
             return None
@@ -581,7 +583,7 @@ class FormationMPC:
         if not np.all(np.isfinite(roll)):
             return guess, "eq13"
         m_guess, m_roll = float(mg[0]), float(mr[0])
-        if np.isfinite(m_roll) and not (m_guess <= BEST_START_FACTOR * m_roll):
+        if np.isfinite(m_roll) and not (m_guess <= self.settings.start_factor * m_roll):
             return roll, "rollout"
         return guess, "eq13"
 

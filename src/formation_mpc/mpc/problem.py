@@ -111,7 +111,7 @@ class MPCSettings:
             previous plan shifted, the terminal law filling the last interval). ``"best"``
             (default): also roll out the feed-forward law ``G^-1 (F u_ref + K z)`` from the
             measured state and start from it when its merit (cost plus penalised
-            terminal-region violation) is ``BEST_START_FACTOR`` (10) times lower.
+            terminal-region violation) is ``start_factor`` times lower.
         rate_weight: Weights ``(r_v, r_w)`` of a penalty on the change of each input from
             one interval to the next (the first against the last command applied),
             ``r dt (u_n - u_{n-1})^2``. The paper has none (``(0, 0)``, the default); a small
@@ -148,6 +148,11 @@ class MPCSettings:
             the capped iterations fall behind; 1 lands them on the converged closed loop
             there (``benchmarks/bench_horizon.py``). At the paper's 10 intervals 10 holds
             the region more often (l-l: 198 of 200 steps against 195 with 1).
+        start_factor: With ``warm_start="best"``, how many times lower the roll-out's merit
+            must be for a step to start from it, >= 1 (default 10: on the paper's scenarios
+            the roll-out is then taken only where the constructed plan is trapped, and the
+            closed-loop cost changes by at most 0.01%). 1 takes whichever is lower; teams
+            with collision avoidance default to it (see ``docs/settings.md``).
     """
 
     horizon: float = 2.0
@@ -165,6 +170,7 @@ class MPCSettings:
     qp: str = "auto"
     guess_law: str = "auto"
     region_penalty: float | None = None
+    start_factor: float = 10.0
 
     #: Most prediction intervals a horizon may hold; more is surely a typo.
     max_intervals = 10_000
@@ -224,6 +230,9 @@ class MPCSettings:
                 "mpc.guess_law",
                 f"must be one of {', '.join(GUESS_LAWS)}, got {self.guess_law!r}",
             )
+        factor = self.start_factor
+        if not (np.isfinite(factor) and factor >= 1):
+            raise ConfigurationError("mpc.start_factor", f"must be >= 1, got {self._g(factor)}")
         if self.warm_start not in ("paper", "best"):
             raise ConfigurationError(
                 "mpc.warm_start", f"must be 'paper' or 'best', got {self.warm_start!r}"

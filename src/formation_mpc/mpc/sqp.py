@@ -391,9 +391,11 @@ class GaussNewtonSQP:
         gains: Sequence[NDArray[np.float64]],
         max_iterations: int,
         best: Sequence[bool],
-        factor: float,
+        factor: float | Sequence[float],
     ) -> list[tuple[bool, NDArray[np.float64], SolveResult, list[NDArray[np.float64]], Bound]]:
         """:meth:`solve_step` of several problems, in one call of the mapped step function.
+
+        ``best`` and ``factor`` are per problem (``factor`` may be one for all).
 
         Every problem's result is the one :meth:`solve_step` returns for it, to the last bit
         (the same code runs at each point), provided the QP solver keeps no state between
@@ -410,7 +412,7 @@ class GaussNewtonSQP:
             np.asarray(ps, dtype=float).reshape(m, -1),
             np.asarray(gains, dtype=float).reshape(m, -1),
             np.asarray(best, dtype=float).reshape(m, 1),
-            factor,
+            np.broadcast_to(np.asarray(factor, dtype=float), (m,)).reshape(m, 1),
         )
         share = (time.perf_counter() - t0) / m
         return [self._step_result(out, share) for out in points]

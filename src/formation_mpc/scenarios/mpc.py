@@ -88,6 +88,9 @@ class MpcConfig(Section):
             :attr:`MPCSettings.guess_law`).
         region_penalty: The SQP's l1 penalty on terminal-region violation, > 0; default
             none: 10 up to 10 intervals, 1 beyond (see :attr:`MPCSettings.region_penalty`).
+        start_factor: How many times lower the roll-out's merit must be for a step to start
+            from it (``warm_start: best``), >= 1; default 10, for teams with collision
+            avoidance 1 (see :attr:`MPCSettings.start_factor`).
     """
 
     horizon: Number
@@ -110,6 +113,7 @@ class MpcConfig(Section):
     qp: QpForm = "auto"
     guess_law: GuessLaw = "auto"
     region_penalty: Number | None = None
+    start_factor: Number = 10.0
 
     @model_validator(mode="after")
     def _settings_build(self) -> MpcConfig:
@@ -160,6 +164,7 @@ class MpcConfig(Section):
             "qp": self.qp,
             "guess_law": self.guess_law,
             "region_penalty": self.region_penalty,
+            "start_factor": self.start_factor,
         }
         values.update(overrides)
         return MPCSettings(**values)

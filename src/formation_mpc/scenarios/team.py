@@ -23,6 +23,7 @@ __all__ = [
     "DEFAULT_AVOIDANCE_ORDER",
     "DEFAULT_AVOIDANCE_WEIGHT",
     "DEFAULT_TEAM_RATE_WEIGHT",
+    "DEFAULT_TEAM_START_FACTOR",
     "MAX_TEAM_SIZE",
     "PATTERN_TYPES",
     "AvoidanceOrder",
@@ -36,18 +37,20 @@ __all__ = [
 DEFAULT_AVOIDANCE_WEIGHT: float = Avoidance.weight
 
 #: Weights ``[r_v, r_w]`` of the input-rate penalty (``mpc.rate_weight``) for a team scenario
-#: with collision avoidance (a ``safety_radius`` or ``obstacles``) that gives none: speed
-#: changes only. Where avoidance competes with the links, the paper's cost lets commands jump
-#: between their limits from step to step. Measured with the safety filter on (chatter in
-#: steps per minute of the worst robot, settling time of the last link), 0 -> (0.1, 0):
-#: team-wedge-10 3 -> 0, 4.6 -> 5.2 s; team-obstacle-gap 7 -> 3, 27.6 -> 28.0 s;
-#: team-column-20 0 -> 0, 7.0 -> 7.0 s; team-stress-12 15 -> 11, 66.4 -> 66.4 s; a wedge of
-#: seven behind a sinusoid past three obstacles, four variants: 12 -> 8, 9 -> 6, 11 -> 11
-#: and 24 -> 10 (that one settles with the penalty only). A penalty on the turn rate as well,
-#: (0.05, 0.05), smooths more where it works (wedge 0, gap 0, stress 2) but left a robot
-#: stuck in front of an obstacle in all four wedges of seven; (0.05, 0) did so in the stress
-#: field. Teams without avoidance keep the paper's cost.
-DEFAULT_TEAM_RATE_WEIGHT: tuple[float, float] = (0.1, 0.0)
+#: with collision avoidance (a ``safety_radius`` or ``obstacles``) that gives none. Where
+#: avoidance competes with the links, the paper's cost lets commands jump between their
+#: limits from step to step: the capped iterations end unconverged and the first turn rate of
+#: such a plan flips sign from one step to the next. A penalty on the speed alone, (0.1, 0),
+#: left that (the worst robot 2 to 33 steps a minute in 10 of 18 teams tried); on the turn
+#: rate as well it smooths them, but held robots back in obstacle fields (4 of 18 did not
+#: settle) as long as a step kept a trapped plan over a roll-out 6 times better
+#: (:data:`DEFAULT_TEAM_START_FACTOR`). Together: all 18 settle, 16 with no chatter at all
+#: (see docs/settings.md).
+DEFAULT_TEAM_RATE_WEIGHT: tuple[float, float] = (0.1, 0.05)
+
+#: ``mpc.start_factor`` for the same teams: every step starts from the better of the
+#: constructed plan and the feed-forward roll-out (the paper's scenarios keep 10).
+DEFAULT_TEAM_START_FACTOR: float = 1.0
 
 #: Values of ``avoidance_order``: those of :data:`formation_mpc.control.team.AVOIDANCE_ORDERS`
 #: (a test keeps the two equal; a ``Literal`` cannot be built from a tuple for type checkers).

@@ -26,7 +26,12 @@ from formation_mpc.scenarios.models import TEAM_MODEL
 from formation_mpc.scenarios.mpc import MpcConfig
 from formation_mpc.scenarios.robot import RobotConfig
 from formation_mpc.scenarios.starts import MIN_START_SEPARATION, start_problems
-from formation_mpc.scenarios.team import DEFAULT_TEAM_RATE_WEIGHT, MAX_TEAM_SIZE, PatternConfig
+from formation_mpc.scenarios.team import (
+    DEFAULT_TEAM_RATE_WEIGHT,
+    DEFAULT_TEAM_START_FACTOR,
+    MAX_TEAM_SIZE,
+    PatternConfig,
+)
 
 if TYPE_CHECKING:
     from formation_mpc.scenarios.document import Scenario
@@ -261,8 +266,10 @@ def team_mpc(mpc: MpcConfig, data: Mapping[str, Any]) -> MpcConfig:
     """The ``mpc`` section with a team's defaults filled in, so that it resolves with them.
 
     A team with collision avoidance (a ``safety_radius`` or ``obstacles``) whose section
-    gives no ``rate_weight`` gets :data:`~formation_mpc.scenarios.team.DEFAULT_TEAM_RATE_WEIGHT`;
-    every other section is returned as it is (the paper's cost).
+    gives no ``rate_weight`` gets :data:`~formation_mpc.scenarios.team.DEFAULT_TEAM_RATE_WEIGHT`,
+    and none ``start_factor``
+    :data:`~formation_mpc.scenarios.team.DEFAULT_TEAM_START_FACTOR`; every other section is
+    returned as it is (the paper's cost and first guesses).
 
     Args:
         mpc: The validated section.
@@ -270,6 +277,12 @@ def team_mpc(mpc: MpcConfig, data: Mapping[str, Any]) -> MpcConfig:
             ``safety_radius``, ``obstacles``).
     """
     avoids = data.get("safety_radius") is not None or bool(data.get("obstacles"))
-    if data.get("model") != TEAM_MODEL or not avoids or "rate_weight" in mpc.model_fields_set:
+    if data.get("model") != TEAM_MODEL or not avoids:
         return mpc
-    return mpc.model_copy(update={"rate_weight": DEFAULT_TEAM_RATE_WEIGHT})
+    given = mpc.model_fields_set
+    update: dict[str, Any] = {}
+    if "rate_weight" not in given:
+        update["rate_weight"] = DEFAULT_TEAM_RATE_WEIGHT
+    if "start_factor" not in given:
+        update["start_factor"] = DEFAULT_TEAM_START_FACTOR
+    return mpc.model_copy(update=update) if update else mpc

@@ -9,10 +9,11 @@
 # The safety filter keeps every pair at least safety_radius apart and every centre at least
 # half of it from every obstacle's edge (measured: 0.337 m and 0.191 m; without the filter
 # the soft terms alone let two robots come to 0.25 m). The input-rate penalty keeps the
-# commands from chattering where links and obstacles compete: here on both inputs, (0.05,
-# 0.05), the worst robot oscillates 2 steps a minute (without a penalty 15, with the team
-# default on the speed alone 11). The leader passes the last obstacles at 52 s; every link
-# has settled by 67 s.
+# commands from chattering where links and obstacles compete. Here, in the squeeze at 32 s,
+# the worst robot's measure depends on the weights more than anywhere else (with the teams'
+# first-guess default, start_factor 1): (0.1, 0.1), set here, 0 steps a minute; the teams'
+# default (0.1, 0.05) 5.3; (0.2, 0.1) 4. The leader passes the last obstacles at 52 s; every
+# link has settled by 67 s.
 name: team-stress-12
 description: "12-robot diamond chain (l-psi and l-l links) behind a sinusoid leader through nine obstacles; safety radius 0.3 m"
 model: team
@@ -31,4 +32,4 @@ obstacles:
   - {center: [7.0, 0.86], radius: 0.2}     # on the path
   - {center: [9.0, 1.38], radius: 0.35}    # a pair at x = 9
   - {center: [9.0, -0.52], radius: 0.35}
-mpc: {horizon: 2.0, step: 0.2, max_iterations: 5, P: [0.5, 0.5], S: [1, 1], K: [0.8, 0.8], terminal_region: true, rate_weight: [0.05, 0.05]}
+mpc: {horizon: 2.0, step: 0.2, max_iterations: 5, P: [0.5, 0.5], S: [1, 1], K: [0.8, 0.8], terminal_region: true, rate_weight: [0.1, 0.1]}
