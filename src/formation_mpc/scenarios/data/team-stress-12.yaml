@@ -7,7 +7,7 @@
 # diamonds must squeeze, split round them and close up again.
 #
 # The safety filter keeps every pair at least safety_radius apart and every centre at least
-# half of it from every obstacle's edge (measured: 0.337 m and 0.191 m; without the filter
+# half of it from every obstacle's edge (measured: 0.333 m and 0.177 m; without the filter
 # the soft terms alone let two robots come to 0.25 m). The input-rate penalty keeps the
 # commands from chattering where links and obstacles compete. Here, in the squeeze at 32 s,
 # the worst robot's measure depends on the weights more than anywhere else (with the teams'

@@ -1,12 +1,11 @@
 # Ten robots in a wedge (a V behind the leader, spacing 0.5 m) on a 4 m circle. Each
 # follower runs its own MPC with local information (its refs' published plans); collision
 # avoidance keeps centres 0.3 m apart. The robots start in their slots, 0.5 m behind.
-# It sets a penalty on turn-rate changes as well as on speed changes (the teams' default is
-# [0.1, 0]): under 1 cm / 0.01 rad of measurement noise with 20% of the plans lost, the
-# default let commands chatter (121 steps a minute) and the links drift to 0.17 m / 0.84 rad;
-# with [0.1, 0.05] no chatter and 0.057 m / 0.083 rad (README, robustness). It is not the
-# default for all teams: in obstacle fields and on a sinusoid leader it held robots back
-# (docs/settings.md, rate_weight).
+# It gives the penalty on turn-rate changes as well as on speed changes that is now the
+# default of teams with avoidance, [0.1, 0.05], explicitly: under 1 cm / 0.01 rad of
+# measurement noise with 20% of the plans lost, [0.1, 0] let commands chatter (121 steps a
+# minute) and the links drift to 0.17 m / 0.84 rad; with [0.1, 0.05] no chatter and
+# 0.057 m / 0.083 rad (README, robustness; docs/settings.md, rate_weight).
 name: team-wedge-10
 description: "10-robot wedge (spacing 0.5 m) behind a leader on a 4 m circle at 0.1 rad/s; one MPC per robot, safety radius 0.3 m"
 model: team
