@@ -312,3 +312,16 @@ def test_run_set_refuses_a_bad_value_naming_the_field(tmp_path, capsys, change, 
     assert main(["run", "paper-fig2", "--out", str(out), "--quiet", "--set", change]) == 2
     assert f"{field}:" in capsys.readouterr().err
     assert not (out / "trajectory.csv").exists()
+
+
+def test_the_time_left_is_paced_from_the_first_step_on(monkeypatch):
+    from formation_mpc.apps import run as run_app
+
+    clock = iter([100.0, 101.0, 102.0])
+    monkeypatch.setattr(run_app.time, "monotonic", lambda: next(clock))
+    pace = run_app._Pace()
+    # A first step that took long (a team's workers starting) gives no estimate ...
+    assert pace.left(1, 11) == ""
+    # ... the pace is 1 s a step from it on: 9 steps left after the second.
+    assert pace.left(2, 11) == ", about 9 s left"
+    assert pace.left(3, 11) == ", about 8 s left"

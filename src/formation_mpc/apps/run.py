@@ -197,24 +197,41 @@ def progress_printer(label: str, enabled: bool) -> Progress | None:
     return _plain_progress(label)
 
 
-def _left(start: float, k: int, n: int) -> str:
-    """``about 1 min 20 s left`` from the pace so far."""
-    if k == 0:
-        return ""
-    rest = (time.monotonic() - start) / k * (n - k)
-    minutes, seconds = divmod(int(rest), 60)
-    return f", about {minutes} min {seconds} s left" if minutes else f", about {seconds} s left"
+class _Pace:
+    """The time left, from the pace since the first step reported.
+
+    The first step pays for what runs once (a team's worker processes starting, caches
+    warming), so the pace is taken from it on: no estimate before a second step is done.
+    """
+
+    def __init__(self) -> None:
+        self._first: tuple[float, int] | None = None
+
+    def left(self, k: int, n: int) -> str:
+        """``, about 1 min 20 s left``, or ``""`` while there is no pace yet."""
+        now = time.monotonic()
+        if self._first is None:
+            if k >= 1:
+                self._first = (now, k)
+            return ""
+        t0, k0 = self._first
+        if k <= k0:
+            return ""
+        rest = (now - t0) / (k - k0) * (n - k)
+        minutes, seconds = divmod(int(rest), 60)
+        return f", about {minutes} min {seconds} s left" if minutes else f", about {seconds} s left"
 
 
 def _plain_progress(label: str) -> Progress:
     start = time.monotonic()
     last = [start]
+    pace = _Pace()
 
     def show(k: int, n: int) -> None:
         now = time.monotonic()
+        left = "" if k == n else pace.left(k, n)
         if k == n or now - last[0] >= _PLAIN_EVERY:
             last[0] = now
-            left = "" if k == n else _left(start, k, n)
             print(f"{label}: step {k}/{n}{left}", file=sys.stderr, flush=True)
 
     return show
@@ -268,14 +285,14 @@ class _RichLine:
 
 
 def _redrawn_progress(label: str) -> Progress:
-    start = time.monotonic()
     last = [0.0]
+    pace = _Pace()
 
     def show(k: int, n: int) -> None:
         now = time.monotonic()
+        left = "" if k == n else pace.left(k, n)
         if k == n or now - last[0] > 0.2:
             last[0] = now
-            left = "" if k == n else _left(start, k, n)
             sys.stderr.write(f"\r{label}: step {k}/{n}{left}\033[K")
             if k == n:
                 sys.stderr.write("\n")
