@@ -14,9 +14,13 @@ robots. The cases:
   ``tests/test_stress.py`` and three others), 60 s, clean;
 * the shipped teams with avoidance, clean.
 
-It is what ``docs/settings.md`` (``rate_weight``) reports. About 4 minutes per weight:
+It is what ``docs/settings.md`` (``rate_weight``) reports for its noise runs. Every step
+chooses its first guess as the paper does (``start_factor`` 10), as when those numbers were
+measured; ``--start-factor 1`` runs it with the teams' present default (see
+``team_chatter_study.py`` for the clean runs under the present defaults). About 4 minutes
+per weight:
 
-    python benchmarks/team_rate_study.py [--weights 0.1,0 0.1,0.05]
+    python benchmarks/team_rate_study.py [--weights 0.1,0 0.1,0.05] [--start-factor 10]
 """
 
 from __future__ import annotations
@@ -97,10 +101,16 @@ def cases(folder: Path) -> list[tuple[str, str, Disturbances | None]]:
     return out
 
 
-def run_case(path: str, weight: tuple[float, float], disturbances: Disturbances | None) -> dict:
+def run_case(
+    path: str,
+    weight: tuple[float, float],
+    disturbances: Disturbances | None,
+    start_factor: float = 10.0,
+) -> dict:
     """One run's settling, last-10-s errors, chatter and closest robots."""
     sc = load_scenario(path)
-    res = simulate(sc, build_team_controller(sc, rate_weight=weight), disturbances=disturbances)
+    ctrl = build_team_controller(sc, rate_weight=weight, start_factor=start_factor)
+    res = simulate(sc, ctrl, disturbances=disturbances)
     s = _summary(res)
     return {
         "settling_time": s["settling_time"],
@@ -116,13 +126,15 @@ def main() -> None:
     parser.add_argument(
         "--weights", nargs="+", default=["0.1,0", "0.1,0.01", "0.1,0.02", "0.1,0.05"]
     )
+    parser.add_argument("--start-factor", type=float, default=10.0)
     args = parser.parse_args()
     weights = [tuple(float(x) for x in w.split(",")) for w in args.weights]
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
         for case, path, dist in cases(Path(tmp)):
             for weight in weights:
-                row = {"case": case, "rate_weight": list(weight), **run_case(path, weight, dist)}
+                measured = run_case(path, weight, dist, args.start_factor)
+                row = {"case": case, "rate_weight": list(weight), **measured}
                 rows.append(row)
                 print(json.dumps(row), flush=True)
     write_json(

@@ -182,6 +182,9 @@ def _controllers(kind):
     other = dataclasses.replace(settings, K=(0.5, 0.9), warm_start="paper")
     out += [FormationMPC(model(), robot, other, solver=one, compile=False)]
     out += [FormationMPC(model(), robot, settings, solver=one, problem=prob)]
+    # And one that takes the roll-out whenever it is better (the teams' start_factor).
+    eager = dataclasses.replace(settings, start_factor=1.0)
+    out += [FormationMPC(model(), robot, eager, solver=one, compile=False)]
     # A time budget: the step by parts.
     budget = dataclasses.replace(settings, max_solve_time=0.5)
     out += [FormationMPC(model(), robot, budget, compile=False)]
@@ -263,9 +266,10 @@ def test_step_many_is_each_step_by_itself_whatever_the_controllers_differ_in(kin
         for c_m, c_p, (u_m, i_m), (u_p, i_p) in zip(mapped, plain, got, want, strict=True):
             assert _equal(_state(c_m, u_m, i_m), _state(c_p, u_p, i_p))
         poses = [arc_step(x, np.nan_to_num(u), 0.2) for x, (u, _) in zip(poses, got, strict=True)]
-    # Mapped calls were made: the followers sharing a fused step (3), and the two sharing a
-    # solver (2); the controller with a budget never joined one.
-    assert 3 in calls and 2 in calls and max(calls) == 3
+    # Two mapped calls a step: the three followers sharing a fused step, and the three
+    # sharing a solver; at step 2 the one whose measurement is not finite stepped by itself
+    # (a call of 2). The controller with a budget never joined one.
+    assert calls == [3, 3] * 2 + [2, 3] + [3, 3] * 5
 
 
 def test_a_qp_solver_that_keeps_state_is_not_mapped(monkeypatch):

@@ -315,10 +315,12 @@ def test_run_set_refuses_a_bad_value_naming_the_field(tmp_path, capsys, change, 
 
 
 def test_the_time_left_is_paced_from_the_first_step_on(monkeypatch):
+    from types import SimpleNamespace
+
     from formation_mpc.apps import run as run_app
 
     clock = iter([100.0, 101.0, 102.0])
-    monkeypatch.setattr(run_app.time, "monotonic", lambda: next(clock))
+    monkeypatch.setattr(run_app, "time", SimpleNamespace(monotonic=lambda: next(clock)))
     pace = run_app._Pace()
     # A first step that took long (a team's workers starting) gives no estimate ...
     assert pace.left(1, 11) == ""

@@ -31,10 +31,10 @@ def _track(c, t):
     return LeaderTrack(times=ts, poses=np.hstack([a, b]), inputs=inputs)
 
 
-def _run(steps=130):
+def _run(steps=130, qp="dense"):
     """The follower's signed offset along the drive (its hand point ahead of a-b: > 0)."""
     c = FormationMPC(
-        DistanceDistanceModel(ROBOT.d, (0.5, 0.5)), ROBOT, MPCSettings(), compile=False
+        DistanceDistanceModel(ROBOT.d, (0.5, 0.5)), ROBOT, MPCSettings(qp=qp), compile=False
     )
     pose = np.array([[-0.4, 0.0, 0.0]])  # its slot, 0.3 m behind the pair
     ahead, commands, times = [], [], []
@@ -48,8 +48,10 @@ def _run(steps=130):
     return np.array(times), np.array(ahead), np.array(commands)
 
 
-def test_the_follower_holds_its_side_where_no_slot_exists():
-    times, ahead, commands = _run()
+@pytest.mark.parametrize("qp", ["dense", "structured"])
+def test_the_follower_holds_its_side_where_no_slot_exists(qp):
+    # Both forms of the QP carry the term (the structured one stage by stage).
+    times, ahead, commands = _run(qp=qp)
     assert _gap(times).max() > 1.05  # the slot does stop existing
     # Always behind the pair (on its side), by the margin (5 cm, 1 mm for the soft term's
     # give) while no slot exists, and back at the slot (0.3 m behind, to 1 mm) at the end.

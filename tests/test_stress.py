@@ -71,9 +71,9 @@ def test_it_does_not_chatter(run):
     from formation_mpc.results.metrics import compute_metrics
 
     _, res = run
-    # Measured 2 steps a minute with the scenario's own rate penalty, 15 without it: 5 fails a
-    # return to bang-bang commands while leaving room for a robot's solver taking another step.
-    assert compute_metrics(res)["chatter_max"] <= 5.0
+    # Measured 0 steps a minute with the scenario's own rate penalty ([0.1, 0.1]), 5.3 on the
+    # teams' default [0.1, 0.05], 15 without a penalty: at most 1, the issue's bound.
+    assert compute_metrics(res)["chatter_max"] <= 1.0
 
 
 WEDGE_OF_SEVEN = """

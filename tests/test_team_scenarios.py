@@ -71,18 +71,20 @@ def test_obstacle_gap_holds_the_wedge_still_before_the_gap(runs):
     assert l_err < 2e-5 and psi_err < 2e-5 and w_spread < 1e-3
 
 
-def test_mutual_avoidance_locks_a_follower_pair_in_a_cycle_unless_steps_take_the_roll_out():
+def test_mutual_avoidance_locks_a_follower_pair_in_a_cycle_on_the_earlier_defaults():
     # Why "priority" is the default: when f3 and its follower f5 both avoid each other's
-    # published plans, each reacts to the other's last reaction. With the paper's choice of
-    # first guess (start_factor 10) and a penalty on speed changes only, the pair settles into
-    # a cycle instead of the formation (measured 0.084 m and 0.064 rad off, turn rate
-    # swinging 0.20 rad/s over [8, 18) s; "priority": 1.7e-7 m). Bounds at a tenth of those.
+    # published plans, each reacts to the other's last reaction. On the teams' earlier
+    # defaults, the paper's choice of first guess (start_factor 10) and a penalty on speed
+    # changes only, the pair settles into a cycle instead of the formation (measured 0.084 m
+    # and 0.064 rad off, turn rate swinging 0.20 rad/s over [8, 18) s; "priority": 1.7e-7 m).
+    # Bounds at a tenth of those.
     base = load_scenario("team-obstacle-gap").replace(avoidance_order="mutual", duration=18.0)
     paper_start = base.replace({"mpc.rate_weight": [0.1, 0.0], "mpc.start_factor": 10.0})
     l_err, psi_err, w_spread = _before_the_gap(simulate(paper_start))
     assert l_err > 8.4e-3 and psi_err > 6.4e-3 and w_spread > 0.02
-    # The teams' default, every step from the better of the shifted plan and the roll-out,
-    # breaks the cycle: the same closed loop as "priority" there (to 1e-9 m; measured equal).
+    # The teams' defaults break the cycle (each of their two changes does alone, measured:
+    # start_factor 1 on [0.1, 0], 1.5e-7 m; [0.1, 0.05] with 10, 6.7e-4 m): the same closed
+    # loop as "priority" there (to 1e-9 m; measured equal).
     mutual = _before_the_gap(simulate(base))
     priority = _before_the_gap(simulate(base.replace(avoidance_order="priority")))
     assert np.allclose(mutual, priority, rtol=0.0, atol=1e-9)

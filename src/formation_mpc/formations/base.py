@@ -133,9 +133,9 @@ class FormationModel(ABC):
     #: The weight of that term (per m^2 s).
     side_weight: float = 0.0
 
-    def side_gate(self, leader: ca.SX, desired: ca.SX) -> ca.SX | None:
-        """Where the side-keeping term acts, from 0 (not at all) to 1 (fully); ``None``: none."""
-        return None
+    def side_gate(self, leader: ca.SX, desired: ca.SX) -> ca.SX:
+        """Where the side-keeping term acts, from 0 (not at all) to 1 (fully; the default)."""
+        return ca.SX(1.0)
 
     def side_offset(self, leader: ca.SX, poses: ca.SX) -> ca.SX | None:
         """Signed offset (m) of the follower from the line its mirror-image slots share.

@@ -25,8 +25,9 @@ step, the hand point crossing the line four times in 1 s). So the problem keeps 
 :attr:`~DistanceDistanceModel.side_margin` on the side it is on at the start of each horizon,
 with a soft penalty like the avoidance terms' (weight
 :attr:`~DistanceDistanceModel.side_weight`), only where the slots are about to merge or
-have (:meth:`~DistanceDistanceModel.side_gate`: the refs within ``2 side_margin`` of the
-distance at which the circles touch, or beyond it). Where no slot exists the follower holds
+have (:meth:`~DistanceDistanceModel.side_gate`: the refs within
+:attr:`~DistanceDistanceModel.side_ramp` of the distance at which the circles touch, or
+beyond it). Where no slot exists the follower holds
 the nearest reachable point on its own side, to which it returns once the slot exists
 again. The term is zero wherever the follower is further than the margin from the line or
 the slots are well apart, so a follower that obstacles or neighbours push towards the line
@@ -63,7 +64,7 @@ class DistanceDistanceModel(FormationModel):
         """1 where no slot exists (``D`` outside ``[|l_a - l_b|, l_a + l_b]``), 0 within it.
 
         ``D`` is the distance between the refs' centres; the gate ramps linearly over the
-        last ``2 side_margin`` before either end, where the slots are about to merge.
+        last :attr:`side_ramp` before either end, where the slots are about to merge.
         """
         ex, ey = leader[3] - leader[0], leader[4] - leader[1]
         D = ca.sqrt(ex * ex + ey * ey)

@@ -176,7 +176,8 @@ def _near_line(
             lk.follower,
             f"{lk.follower}'s slot sits {off[near]:.3g} m from the line through {ra}'s and "
             f"{rb}'s centres at {_t(t[near])}; its l-l link keeps it {margin:g} m off that "
-            "line (on its side), so it holds that much off it there",
+            "line (on its side) where its slots are about to merge, so it holds about that "
+            "much off it there",
             "near_line",
             float(off[near]),
         )

@@ -582,8 +582,7 @@ class MPCProblem:
         residuals.append(np.sqrt(simpson[0]) * sqrtP * z0)
         # The side of the reference line the follower is on now, which the plan keeps (a
         # model with mirror-image slots; see FormationModel.side_margin).
-        offset0 = m.side_offset(leader_q[0], poses) if m.side_margin > 0 else None
-        side = None if offset0 is None else ca.sign(offset0)
+        side = self.side_held(leader_q[0], poses) if m.side_margin > 0 else None
         for n in range(N):
             un = u[n * nu : (n + 1) * nu]
             mids, ends = [], []
@@ -607,11 +606,7 @@ class MPCProblem:
                     )
             if side is not None:
                 for k, pk in ((2 * n + 1, mid), (2 * n + 2, poses)):
-                    offset = m.side_offset(leader_q[k], pk)
-                    gate = m.side_gate(leader_q[k], desired)
-                    assert offset is not None and gate is not None
-                    gap = ca.fmax(0.0, m.side_margin - side * offset)
-                    avoid.append(np.sqrt(m.side_weight * simpson[k]) * gate * gap)
+                    avoid.append(self.side_residual(side, leader_q[k], pk, desired, simpson[k]))
             node_poses.append(poses)
             node_z.append(z_end)
         residuals.append(sqrtS * node_z[-1])
@@ -762,6 +757,26 @@ class MPCProblem:
                 ca.vertcat(pred["stage"], cut(tail), cut(tail_ff)),
             ],
         )
+
+    def side_held(self, leader: Any, poses: Any) -> Any:
+        """The side of the reference line the follower keeps: +1 (left, or on it) or -1.
+
+        From its offset at the start of the horizon (:meth:`FormationModel.side_offset`); a
+        follower exactly on the line (or refs at one point) keeps the left, so that the
+        term always has a side to hold.
+        """
+        offset = self.model.side_offset(leader, poses)
+        assert offset is not None
+        return ca.if_else(offset >= 0, 1.0, -1.0)
+
+    def side_residual(self, side: Any, leader: Any, poses: Any, desired: Any, weight: Any) -> Any:
+        """``sqrt(side_weight w) gate max(0, side_margin - side offset)`` at one instant."""
+        m = self.model
+        offset = m.side_offset(leader, poses)
+        gate = m.side_gate(leader, desired)
+        assert offset is not None and gate is not None
+        gap = ca.fmax(0.0, m.side_margin - side * offset)
+        return ca.sqrt(m.side_weight * weight) * gate * gap
 
     def _avoidance_residuals(
         self, poses: ca.SX, neighbors: ca.SX, obstacles: ca.SX, weight: float

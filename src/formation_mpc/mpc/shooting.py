@@ -150,7 +150,8 @@ class ShootingQP:
     def _stage_params(self) -> int:
         """Length of one interval's parameter column ``q``."""
         prob = self.problem
-        return 6 * self.nr + self.nz + 2 + 4 * prob.n_nb + 3 * prob.n_ob
+        side = 1 if prob.model.side_margin > 0 else 0
+        return 6 * self.nr + self.nz + 2 + 4 * prob.n_nb + 3 * prob.n_ob + side
 
     def _build_stage(self) -> None:
         prob, m = self.problem, self.problem.model
@@ -166,7 +167,8 @@ class ShootingQP:
         off += nz + 2
         nb_mid = q[off : off + 2 * prob.n_nb]
         nb_end = q[off + 2 * prob.n_nb : off + 4 * prob.n_nb]
-        obst = q[off + 4 * prob.n_nb :]
+        obst = q[off + 4 * prob.n_nb : off + 4 * prob.n_nb + 3 * prob.n_ob]
+        side = q[-1] if m.side_margin > 0 else None  # the side held (see MPCProblem)
         poses = x[: self.n_pose]
         mids, ends = [], []
         for f in range(nf):
@@ -182,6 +184,9 @@ class ShootingQP:
         if prob.avoidance is not None:
             r.append(self._avoid(mid, nb_mid, obst, w_mid))
             r.append(self._avoid(end, nb_end, obst, w_end))
+        if side is not None:
+            for lead, pk, w in ((lead_mid, mid, w_mid), (lead_end, end, w_end)):
+                r.append(prob.side_residual(side, lead, pk, desired, w))
         x_next = end
         if self.has_rate:
             x_next = ca.vertcat(end, u)
@@ -292,6 +297,9 @@ class ShootingQP:
             parts["nb"][:, 2::2],
             ca.repmat(parts["obst"], 1, N),
         )
+        if prob.model.side_margin > 0:
+            side = prob.side_held(parts["lead"][:, 0], parts["poses0"])
+            Q = ca.vertcat(Q, ca.repmat(side, 1, N))
         x0 = ca.vertcat(parts["poses0"], parts["u_last"]) if self.has_rate else parts["poses0"]
         U = ca.reshape(u, nu, N)
         # The prediction of the current plan: one interval at a time (mapaccum), so that
