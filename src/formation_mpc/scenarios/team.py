@@ -41,11 +41,11 @@ DEFAULT_AVOIDANCE_WEIGHT: float = Avoidance.weight
 #: avoidance competes with the links, the paper's cost lets commands jump between their
 #: limits from step to step: the capped iterations end unconverged and the first turn rate of
 #: such a plan flips sign from one step to the next. A penalty on the speed alone, (0.1, 0),
-#: left that (the worst robot 2 to 33 steps a minute in 10 of 18 teams tried); on the turn
+#: left that (the worst robot 3 to 33 steps a minute in 11 of 18 teams tried); on the turn
 #: rate as well it smooths them, but held robots back in obstacle fields (4 of 18 did not
 #: settle) as long as a step kept a trapped plan over a roll-out 6 times better
-#: (:data:`DEFAULT_TEAM_START_FACTOR`). Together: all 18 settle, 16 with no chatter at all
-#: (see docs/settings.md).
+#: (:data:`DEFAULT_TEAM_START_FACTOR`). Together: all 18 settle, 17 with no chatter at all
+#: (``benchmarks/team_chatter_study.py``; see docs/settings.md).
 DEFAULT_TEAM_RATE_WEIGHT: tuple[float, float] = (0.1, 0.05)
 
 #: ``mpc.start_factor`` for the same teams: every step starts from the better of the

@@ -1,0 +1,210 @@
+"""Chatter and settling of teams with collision avoidance under the present defaults.
+
+The eighteen clean runs behind README's "Smooth commands" and ``docs/settings.md``
+(``rate_weight``, ``start_factor``): the five shipped team scenarios, and thirteen teams
+written from the documented patterns on the documented leaders (spacing 0.5 m unless said,
+``d = 0.1``, safety radius 0.3 m):
+
+* a diamond of 3 behind a lemniscate, a wedge of 7 on a circle, a column of 6 behind a
+  sinusoid, a line of 5 behind a lemniscate, a diamond of 6 on a circle started off its
+  slots, a wedge of 5 behind a lemniscate with jittered starts;
+* through obstacles: a wedge of 7 behind a sinusoid, a column of 5 behind a line, a line of 4
+  through a gap, a diamond of 6 (spacing 0.6 m) behind a sinusoid, and three more wedges of
+  7 behind a sinusoid past three obstacles each.
+
+Per run: the worst robot's chatter measure (steps a minute, ``metrics.json``'s
+``chatter_max``) and which robot, the settling time of the last link, the closest two robots
+and the closest centre to an obstacle's edge. ``--rate-weight`` and ``--start-factor``
+override the scenarios' own values (the shipped ``team-paper-fig2``, which has no
+avoidance, keeps its own). About 6 minutes:
+
+    python benchmarks/team_chatter_study.py [--rate-weight 0.1,0] [--start-factor 10]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import tempfile
+from pathlib import Path
+from typing import Any
+
+import yaml
+from _common import RESULTS, machine_info, write_json
+
+from formation_mpc.apps.robustness import _summary
+from formation_mpc.results.metrics import compute_metrics
+from formation_mpc.scenarios import load_scenario
+from formation_mpc.scenarios.building import build_team_controller
+from formation_mpc.scenarios.simulation import simulate
+
+LEADERS = {
+    "circle": {"path": "circle", "center": [0, 0], "radius": 4.0, "rate": 0.1, "phase": 0},
+    "sinusoid": {
+        "path": "sinusoid",
+        "x0": -5.0,
+        "speed": 0.25,
+        "amplitude": 1.0,
+        "wavenumber": 0.4,
+    },
+    "lemniscate": {"path": "lemniscate", "center": [0, 0], "size": 4.0, "rate": 0.05, "phase": 0},
+    "line": {"path": "line", "start": [-6, 0], "heading": 0, "speed": 0.3},
+}
+MPC = {"horizon": 2.0, "step": 0.2, "P": [0.5, 0.5], "S": [1, 1], "K": [0.8, 0.8]}
+SHIPPED = (
+    "team-wedge-10",
+    "team-obstacle-gap",
+    "team-stress-12",
+    "team-column-20",
+    "team-paper-fig2",
+)
+FIELDS = (
+    ((0.0, -0.5), (2.5, -0.3), (4.5, 0.5)),
+    ((0.5, 0.8), (3.0, 0.0), (5.0, -0.8)),
+    ((-0.5, 0.2), (2.0, 0.6), (4.0, -0.2)),
+)
+
+
+def _team(
+    name: str,
+    pattern: str,
+    n: int,
+    leader: str,
+    duration: float,
+    spacing: float = 0.5,
+    offset: tuple[float, float] = (-0.5, 0.0),
+    obstacles: list[tuple[tuple[float, float], float]] | None = None,
+    **extra: Any,
+) -> dict[str, Any]:
+    doc: dict[str, Any] = {
+        "name": name,
+        "model": "team",
+        "duration": duration,
+        "robot": {"d": 0.1, "v_max": 0.8, "w_max": "pi/2"},
+        "leader": LEADERS[leader],
+        "pattern": {
+            "type": pattern,
+            "n": n,
+            "spacing": spacing,
+            "start_offset": list(offset),
+            **extra,
+        },
+        "safety_radius": 0.3,
+        "mpc": MPC,
+    }
+    if obstacles:
+        doc["obstacles"] = [{"center": list(c), "radius": r} for c, r in obstacles]
+    return doc
+
+
+def user_teams() -> list[dict[str, Any]]:
+    """The thirteen teams written from the documented patterns and leaders."""
+    teams = [
+        _team("diamond3-lemniscate", "diamond", 3, "lemniscate", 80.0),
+        _team("wedge7-circle", "wedge", 7, "circle", 40.0),
+        _team("column6-sinusoid", "column", 6, "sinusoid", 40.0),
+        _team("line5-lemniscate", "line", 5, "lemniscate", 40.0),
+        _team("diamond6-circle-off-slots", "diamond", 6, "circle", 40.0, offset=(-1.0, 0.3)),
+        _team(
+            "wedge7-sinusoid-field",
+            "wedge",
+            7,
+            "sinusoid",
+            60.0,
+            obstacles=[((0.0, 0.5), 0.3), ((2.5, 0.3), 0.35), ((4.5, -0.5), 0.3)],
+        ),
+        _team(
+            "column5-line-field",
+            "column",
+            5,
+            "line",
+            60.0,
+            obstacles=[((-2.0, 0.4), 0.3), ((1.0, -0.3), 0.3), ((4.0, 0.2), 0.25)],
+        ),
+        _team(
+            "line4-line-gap",
+            "line",
+            4,
+            "line",
+            60.0,
+            obstacles=[((0.0, 1.4), 0.5), ((0.0, -1.4), 0.5)],
+        ),
+        _team(
+            "diamond6-sinusoid-field",
+            "diamond",
+            6,
+            "sinusoid",
+            60.0,
+            spacing=0.6,
+            obstacles=[((1.0, 1.3), 0.3), ((1.0, -0.7), 0.3), ((4.0, 0.9), 0.25)],
+        ),
+        _team(
+            "wedge5-lemniscate-jitter",
+            "wedge",
+            5,
+            "lemniscate",
+            40.0,
+            offset=(-1.0, 0.5),
+            jitter=0.1,
+            seed=3,
+        ),
+    ]
+    for i, field in enumerate(FIELDS, start=1):
+        obstacles = list(zip(field, (0.3, 0.35, 0.3), strict=True))
+        teams.append(_team(f"wedge7-field{i}", "wedge", 7, "sinusoid", 60.0, obstacles=obstacles))
+    return teams
+
+
+def run_case(path: str, overrides: dict[str, Any]) -> dict[str, Any]:
+    """One clean run's chatter, settling and clearances."""
+    sc = load_scenario(path)
+    has_avoidance = sc.safety_radius is not None or len(sc.obstacles_array()) > 0
+    ctrl = build_team_controller(sc, **(overrides if has_avoidance else {}))
+    res = simulate(sc, ctrl)
+    s = _summary(res)
+    m = compute_metrics(res)
+    chatter = m.get("chatter", {})
+    clear = [float(v) for v in res.diagnostics.get("min_clearance", []) if v != ""]
+    return {
+        "chatter_max": m.get("chatter_max"),
+        "worst_robot": max(chatter, key=chatter.get) if chatter else None,
+        "settling_time": s["settling_time"],
+        "min_separation": s["min_separation"],
+        "min_clearance": min(clear) if clear else None,
+        "last10_l": s["last10_l"],
+        "last10_psi": s["last10_psi"],
+    }
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--rate-weight", help="r_v,r_w for every team with avoidance")
+    parser.add_argument("--start-factor", type=float, help="for every team with avoidance")
+    parser.add_argument("--out", default=str(RESULTS / "team_chatter.json"))
+    args = parser.parse_args()
+    overrides: dict[str, Any] = {}
+    if args.rate_weight:
+        overrides["rate_weight"] = tuple(float(x) for x in args.rate_weight.split(","))
+    if args.start_factor is not None:
+        overrides["start_factor"] = args.start_factor
+    rows = []
+    with tempfile.TemporaryDirectory() as tmp:
+        paths = [(name, name) for name in SHIPPED]
+        for doc in user_teams():
+            path = Path(tmp) / f"{doc['name']}.yaml"
+            path.write_text(yaml.safe_dump(doc))
+            paths.append((doc["name"], str(path)))
+        for name, path in paths:
+            row = {"case": name, **run_case(path, overrides)}
+            rows.append(row)
+            print(json.dumps(row), flush=True)
+    chatty = [r["case"] for r in rows if (r["chatter_max"] or 0) > 1.0]
+    unsettled = [r["case"] for r in rows if r["settling_time"] is None]
+    summary = {"runs": len(rows), "chatter_over_1": chatty, "not_settled": unsettled}
+    print(json.dumps(summary))
+    out = {"machine": machine_info(), "overrides": overrides, "summary": summary, "rows": rows}
+    write_json(Path(args.out), out)
+
+
+if __name__ == "__main__":
+    main()
