@@ -14,13 +14,15 @@ robots. The cases:
   ``tests/test_stress.py`` and three others), 60 s, clean;
 * the shipped teams with avoidance, clean.
 
-It is what ``docs/settings.md`` (``rate_weight``) reports for its noise runs. Every step
-chooses its first guess as the paper does (``start_factor`` 10), as when those numbers were
-measured; ``--start-factor 1`` runs it with the teams' present default (see
-``team_chatter_study.py`` for the clean runs under the present defaults). About 4 minutes
+It is what ``docs/settings.md`` (``rate_weight``) and README report for its noise runs. By
+default every step chooses its first guess as the paper does (``start_factor`` 10), as when
+the first of those numbers were measured (``results/team_rate_study.json``);
+``--start-factor 1`` runs it with the teams' present default
+(``results/team_rate_study_start1.json``, ``[0.1, 0.05]`` only; see
+``team_chatter_study.py`` for more clean runs under the present defaults). About 4 minutes
 per weight:
 
-    python benchmarks/team_rate_study.py [--weights 0.1,0 0.1,0.05] [--start-factor 10]
+    python benchmarks/team_rate_study.py [--weights 0.1,0 0.1,0.05] [--start-factor 10] [--out PATH]
 """
 
 from __future__ import annotations
@@ -127,6 +129,7 @@ def main() -> None:
         "--weights", nargs="+", default=["0.1,0", "0.1,0.01", "0.1,0.02", "0.1,0.05"]
     )
     parser.add_argument("--start-factor", type=float, default=10.0)
+    parser.add_argument("--out", default=str(RESULTS / "team_rate_study.json"))
     args = parser.parse_args()
     weights = [tuple(float(x) for x in w.split(",")) for w in args.weights]
     rows = []
@@ -138,10 +141,11 @@ def main() -> None:
                 rows.append(row)
                 print(json.dumps(row), flush=True)
     write_json(
-        RESULTS / "team_rate_study.json",
+        Path(args.out),
         {
             "benchmark": "team_rate_study",
             "machine": machine_info(),
+            "start_factor": args.start_factor,
             "rows": rows,
         },
     )
