@@ -28,7 +28,7 @@ from numpy.typing import NDArray
 
 from formation_mpc.core.errors import ConfigurationError
 from formation_mpc.leaders.base import LeaderTrack
-from formation_mpc.mpc.controller import FormationMPC, StepInfo, _Solved
+from formation_mpc.mpc.controller import FormationMPC, StepInfo, _Solved, _solved_of
 from formation_mpc.mpc.fastcall import NumericFunction
 from formation_mpc.mpc.sqp import STATELESS_QP_SOLVERS, GaussNewtonSQP
 
@@ -116,8 +116,8 @@ def step_many(
         own_ms[rows] += share
         if results is None:
             continue
-        for k, (rolled, _, res, finish_out, bound) in zip(rows, results, strict=True):
-            solved[k] = ("rollout" if rolled else "eq13", res, finish_out, bound, "", res.status)
+        for k, result in zip(rows, results, strict=True):
+            solved[k] = _solved_of(result)
     out = []
     for k, c in enumerate(controllers):
         t0 = time.perf_counter()

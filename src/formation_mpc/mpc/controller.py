@@ -63,7 +63,7 @@ from formation_mpc.mpc.problem import (
     MPCProblem,
     MPCSettings,
 )
-from formation_mpc.mpc.sqp import GaussNewtonSQP, SolveResult, make_solver
+from formation_mpc.mpc.sqp import Bound, GaussNewtonSQP, SolveResult, make_solver
 
 __all__ = [
     "BEST_START_FACTOR",
@@ -93,6 +93,15 @@ _CAPPED = frozenset(("max_iterations", "time_budget"))
 _Solved = tuple[
     str, SolveResult | None, list[NDArray[np.float64]] | None, tuple[float, bool], str, str
 ]
+
+
+def _solved_of(
+    step: tuple[bool, NDArray[np.float64], SolveResult, list[NDArray[np.float64]], Bound],
+) -> _Solved:
+    """What :meth:`FormationMPC._solve` returns, from a fused step's result (``solve_step``)."""
+    rolled, _, res, finish_out, bound = step
+    return "rollout" if rolled else "eq13", res, finish_out, bound, "", res.status
+
 
 #: What :meth:`FormationMPC._store_finish` returns.
 _Finished = tuple[NDArray[np.float64], NDArray[np.float64], float, NDArray[np.float64], float, bool]
@@ -487,8 +496,7 @@ class FormationMPC:
         produced them.
         """
         if (fused := self._solve_fused(p)) is not None:
-            start, res, finish_out, bound = fused
-            return start, res, finish_out, bound, "", res.status
+            return fused
         bound = self._bound_of(constructed, p)
         if not np.all(np.isfinite(p)):
             status = "non-finite measurement or leader state"
@@ -537,9 +545,7 @@ class FormationMPC:
         self._applied = AppliedStep(cost, stage, terminal_ok, capped)
         return certificate
 
-    def _solve_fused(
-        self, p: NDArray[np.float64]
-    ) -> tuple[str, SolveResult, list[NDArray[np.float64]], tuple[float, bool]] | None:
+    def _solve_fused(self, p: NDArray[np.float64]) -> _Solved | None:
         """First guess, solve and finish in one call, when the solver offers it.
 
         Used with the built-in SQP solver (its own ``solve``, not a replacement) and no
@@ -553,7 +559,7 @@ class FormationMPC:
             return None
         assert isinstance(solver, GaussNewtonSQP)
         try:
-            rolled, _, res, finish_out, bound = solver.solve_step(
+            step = solver.solve_step(
                 self._guess,
                 p,
                 self._K,
@@ -563,7 +569,7 @@ class FormationMPC:
             )
         except Exception:  # the step by parts then retries and reports it
             return None
-        return "rollout" if rolled else "eq13", res, finish_out, bound
+        return _solved_of(step)
 
     def _fused_applies(self) -> bool:
         """Whether a step may be taken by the solver's fused step (see :meth:`_solve_fused`)."""
