@@ -211,3 +211,64 @@ def fmt(x: float | None, sig: int = 4) -> str:
     if x is None or not np.isfinite(x):
         return "-"
     return f"{x:.{sig}g}"
+
+
+#: The documented leaders the team studies drive behind (``team_*_study.py``).
+TEAM_LEADERS: dict[str, dict[str, Any]] = {
+    "circle": {"path": "circle", "center": [0, 0], "radius": 4.0, "rate": 0.1, "phase": 0},
+    "sinusoid": {
+        "path": "sinusoid",
+        "x0": -5.0,
+        "speed": 0.25,
+        "amplitude": 1.0,
+        "wavenumber": 0.4,
+    },
+    "lemniscate": {"path": "lemniscate", "center": [0, 0], "size": 4.0, "rate": 0.05, "phase": 0},
+    "line": {"path": "line", "start": [-6, 0], "heading": 0, "speed": 0.3},
+}
+
+#: The ``mpc`` section of the team studies' scenarios (the paper's weights).
+TEAM_MPC: dict[str, Any] = {
+    "horizon": 2.0,
+    "step": 0.2,
+    "P": [0.5, 0.5],
+    "S": [1, 1],
+    "K": [0.8, 0.8],
+}
+
+
+def team_doc(
+    name: str,
+    pattern: str,
+    n: int,
+    leader: str,
+    duration: float,
+    spacing: float = 0.5,
+    offset: tuple[float, float] = (-0.5, 0.0),
+    obstacles: Sequence[tuple[tuple[float, float], float]] = (),
+    **pattern_extra: Any,
+) -> dict[str, Any]:
+    """A team scenario as a document: a named pattern behind one of :data:`TEAM_LEADERS`.
+
+    ``d = 0.1``, safety radius 0.3 m; ``obstacles`` as ``((x, y), radius)``; the rest of
+    ``pattern_extra`` goes into the pattern (``jitter``, ``seed``).
+    """
+    doc: dict[str, Any] = {
+        "name": name,
+        "model": "team",
+        "duration": duration,
+        "robot": {"d": 0.1, "v_max": 0.8, "w_max": "pi/2"},
+        "leader": TEAM_LEADERS[leader],
+        "pattern": {
+            "type": pattern,
+            "n": n,
+            "spacing": spacing,
+            "start_offset": list(offset),
+            **pattern_extra,
+        },
+        "safety_radius": 0.3,
+        "mpc": TEAM_MPC,
+    }
+    if obstacles:
+        doc["obstacles"] = [{"center": list(c), "radius": r} for c, r in obstacles]
+    return doc

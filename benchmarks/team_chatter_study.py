@@ -30,7 +30,7 @@ from pathlib import Path
 from typing import Any
 
 import yaml
-from _common import RESULTS, machine_info, write_json
+from _common import RESULTS, machine_info, team_doc, write_json
 
 from formation_mpc.apps.robustness import _summary
 from formation_mpc.results.metrics import compute_metrics
@@ -38,19 +38,6 @@ from formation_mpc.scenarios import load_scenario
 from formation_mpc.scenarios.building import build_team_controller
 from formation_mpc.scenarios.simulation import simulate
 
-LEADERS = {
-    "circle": {"path": "circle", "center": [0, 0], "radius": 4.0, "rate": 0.1, "phase": 0},
-    "sinusoid": {
-        "path": "sinusoid",
-        "x0": -5.0,
-        "speed": 0.25,
-        "amplitude": 1.0,
-        "wavenumber": 0.4,
-    },
-    "lemniscate": {"path": "lemniscate", "center": [0, 0], "size": 4.0, "rate": 0.05, "phase": 0},
-    "line": {"path": "line", "start": [-6, 0], "heading": 0, "speed": 0.3},
-}
-MPC = {"horizon": 2.0, "step": 0.2, "P": [0.5, 0.5], "S": [1, 1], "K": [0.8, 0.8]}
 SHIPPED = (
     "team-wedge-10",
     "team-obstacle-gap",
@@ -65,47 +52,15 @@ FIELDS = (
 )
 
 
-def _team(
-    name: str,
-    pattern: str,
-    n: int,
-    leader: str,
-    duration: float,
-    spacing: float = 0.5,
-    offset: tuple[float, float] = (-0.5, 0.0),
-    obstacles: list[tuple[tuple[float, float], float]] | None = None,
-    **extra: Any,
-) -> dict[str, Any]:
-    doc: dict[str, Any] = {
-        "name": name,
-        "model": "team",
-        "duration": duration,
-        "robot": {"d": 0.1, "v_max": 0.8, "w_max": "pi/2"},
-        "leader": LEADERS[leader],
-        "pattern": {
-            "type": pattern,
-            "n": n,
-            "spacing": spacing,
-            "start_offset": list(offset),
-            **extra,
-        },
-        "safety_radius": 0.3,
-        "mpc": MPC,
-    }
-    if obstacles:
-        doc["obstacles"] = [{"center": list(c), "radius": r} for c, r in obstacles]
-    return doc
-
-
 def user_teams() -> list[dict[str, Any]]:
     """The thirteen teams written from the documented patterns and leaders."""
     teams = [
-        _team("diamond3-lemniscate", "diamond", 3, "lemniscate", 80.0),
-        _team("wedge7-circle", "wedge", 7, "circle", 40.0),
-        _team("column6-sinusoid", "column", 6, "sinusoid", 40.0),
-        _team("line5-lemniscate", "line", 5, "lemniscate", 40.0),
-        _team("diamond6-circle-off-slots", "diamond", 6, "circle", 40.0, offset=(-1.0, 0.3)),
-        _team(
+        team_doc("diamond3-lemniscate", "diamond", 3, "lemniscate", 80.0),
+        team_doc("wedge7-circle", "wedge", 7, "circle", 40.0),
+        team_doc("column6-sinusoid", "column", 6, "sinusoid", 40.0),
+        team_doc("line5-lemniscate", "line", 5, "lemniscate", 40.0),
+        team_doc("diamond6-circle-off-slots", "diamond", 6, "circle", 40.0, offset=(-1.0, 0.3)),
+        team_doc(
             "wedge7-sinusoid-field",
             "wedge",
             7,
@@ -113,7 +68,7 @@ def user_teams() -> list[dict[str, Any]]:
             60.0,
             obstacles=[((0.0, 0.5), 0.3), ((2.5, 0.3), 0.35), ((4.5, -0.5), 0.3)],
         ),
-        _team(
+        team_doc(
             "column5-line-field",
             "column",
             5,
@@ -121,7 +76,7 @@ def user_teams() -> list[dict[str, Any]]:
             60.0,
             obstacles=[((-2.0, 0.4), 0.3), ((1.0, -0.3), 0.3), ((4.0, 0.2), 0.25)],
         ),
-        _team(
+        team_doc(
             "line4-line-gap",
             "line",
             4,
@@ -129,7 +84,7 @@ def user_teams() -> list[dict[str, Any]]:
             60.0,
             obstacles=[((0.0, 1.4), 0.5), ((0.0, -1.4), 0.5)],
         ),
-        _team(
+        team_doc(
             "diamond6-sinusoid-field",
             "diamond",
             6,
@@ -138,7 +93,7 @@ def user_teams() -> list[dict[str, Any]]:
             spacing=0.6,
             obstacles=[((1.0, 1.3), 0.3), ((1.0, -0.7), 0.3), ((4.0, 0.9), 0.25)],
         ),
-        _team(
+        team_doc(
             "wedge5-lemniscate-jitter",
             "wedge",
             5,
@@ -151,7 +106,8 @@ def user_teams() -> list[dict[str, Any]]:
     ]
     for i, field in enumerate(FIELDS, start=1):
         obstacles = list(zip(field, (0.3, 0.35, 0.3), strict=True))
-        teams.append(_team(f"wedge7-field{i}", "wedge", 7, "sinusoid", 60.0, obstacles=obstacles))
+        name = f"wedge7-field{i}"
+        teams.append(team_doc(name, "wedge", 7, "sinusoid", 60.0, obstacles=obstacles))
     return teams
 
 

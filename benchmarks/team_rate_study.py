@@ -31,10 +31,9 @@ import argparse
 import json
 import tempfile
 from pathlib import Path
-from typing import Any
 
 import yaml
-from _common import RESULTS, machine_info, write_json
+from _common import RESULTS, machine_info, team_doc, write_json
 
 from formation_mpc.apps.robustness import _summary
 from formation_mpc.results.metrics import compute_metrics
@@ -43,19 +42,9 @@ from formation_mpc.scenarios.building import build_team_controller
 from formation_mpc.scenarios.simulation import simulate
 from formation_mpc.sim.disturbances import Disturbances
 
-LEADERS = {
-    "circle": {"path": "circle", "center": [0, 0], "radius": 4.0, "rate": 0.1, "phase": 0},
-    "sinusoid": {
-        "path": "sinusoid",
-        "x0": -5.0,
-        "speed": 0.25,
-        "amplitude": 1.0,
-        "wavenumber": 0.4,
-    },
-    "lemniscate": {"path": "lemniscate", "center": [0, 0], "size": 4.0, "rate": 0.05, "phase": 0},
-}
+#: The leaders of the obstacle-free teams (of the documented ones in ``TEAM_LEADERS``).
+LEADERS = ("circle", "sinusoid", "lemniscate")
 PATTERNS = {"wedge": 7, "column": 6, "line": 5, "diamond": 6}
-MPC = {"horizon": 2.0, "step": 0.2, "P": [0.5, 0.5], "S": [1, 1], "K": [0.8, 0.8]}
 FIELDS = (
     ((0.0, 0.5), (2.5, 0.3), (4.5, -0.5)),
     ((0.0, -0.5), (2.5, -0.3), (4.5, 0.5)),
@@ -64,20 +53,6 @@ FIELDS = (
 )
 SHIPPED = ("team-wedge-10", "team-obstacle-gap", "team-stress-12", "team-column-20")
 NOISY = Disturbances(pose_noise=(0.01, 0.01), plan_loss=0.2)
-
-
-def _team(name: str, pattern: str, n: int, leader: str, duration: float, **extra: Any) -> dict:
-    return {
-        "name": name,
-        "model": "team",
-        "duration": duration,
-        "robot": {"d": 0.1, "v_max": 0.8, "w_max": "pi/2"},
-        "leader": LEADERS[leader],
-        "pattern": {"type": pattern, "n": n, "spacing": 0.5, "start_offset": [-0.5, 0]},
-        "safety_radius": 0.3,
-        "mpc": MPC,
-        **extra,
-    }
 
 
 def cases(folder: Path) -> list[tuple[str, str, Disturbances | None]]:
@@ -91,13 +66,11 @@ def cases(folder: Path) -> list[tuple[str, str, Disturbances | None]]:
 
     for pattern, n in PATTERNS.items():
         for leader in LEADERS:
-            path = written(_team(f"{pattern}-{leader}", pattern, n, leader, 40.0))
+            path = written(team_doc(f"{pattern}-{leader}", pattern, n, leader, 40.0))
             out += [(f"{pattern}-{leader}", path, None), (f"{pattern}-{leader} noisy", path, NOISY)]
     for i, field in enumerate(FIELDS):
-        obstacles = [
-            {"center": list(c), "radius": r} for c, r in zip(field, (0.3, 0.35, 0.3), strict=True)
-        ]
-        doc = _team(f"wedge-of-seven-{i}", "wedge", 7, "sinusoid", 60.0, obstacles=obstacles)
+        obstacles = list(zip(field, (0.3, 0.35, 0.3), strict=True))
+        doc = team_doc(f"wedge-of-seven-{i}", "wedge", 7, "sinusoid", 60.0, obstacles=obstacles)
         out.append((doc["name"], written(doc), None))
     out += [(name, name, None) for name in SHIPPED]
     return out
