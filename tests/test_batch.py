@@ -121,8 +121,8 @@ def test_a_mapped_call_that_raises_leaves_each_step_to_itself(monkeypatch):
     assert calls and all(m >= 2 for m in calls)  # the map was tried, with both kinds
 
 
-def test_the_followers_of_a_kind_take_one_call_per_step(monkeypatch):
-    team = _team()
+def _count_mapped_calls(monkeypatch):
+    """The number of controllers in each mapped call from now on (a list that grows)."""
     calls = []
     original = GaussNewtonSQP.solve_steps
 
@@ -131,6 +131,12 @@ def test_the_followers_of_a_kind_take_one_call_per_step(monkeypatch):
         return original(self, guesses, *args, **kw)
 
     monkeypatch.setattr(GaussNewtonSQP, "solve_steps", counted)
+    return calls
+
+
+def test_the_followers_of_a_kind_take_one_call_per_step(monkeypatch):
+    team = _team()
+    calls = _count_mapped_calls(monkeypatch)
     team.step(0.0, INITIAL, Circle(radius=4.0, rate=0.1))
     assert sorted(calls) == [2, 5]  # l-l: e, f; l-psi: a, b, c, d, g
 
@@ -228,14 +234,7 @@ def test_step_many_is_each_step_by_itself_whatever_the_controllers_differ_in(kin
 
     mapped, plain = _controllers(kind), _controllers(kind)
     leader = Circle(radius=4.0, rate=0.1)
-    calls = []
-    original = GaussNewtonSQP.solve_steps
-
-    def counted(self, guesses, *args, **kw):
-        calls.append(len(guesses))
-        return original(self, guesses, *args, **kw)
-
-    monkeypatch.setattr(GaussNewtonSQP, "solve_steps", counted)
+    calls = _count_mapped_calls(monkeypatch)
     nf = mapped[0].model.n_followers
     poses = [np.tile([3.6 + 0.2 * k, -0.4 - 0.1 * k, 1.5], (nf, 1)) for k in range(len(mapped))]
     for j in range(len(poses)):
