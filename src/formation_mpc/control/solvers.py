@@ -13,6 +13,7 @@ follower, it takes a third less time per call in a team of 100.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import Any
 
 from formation_mpc.mpc.fastcall import MappedFunction, NumericFunction
@@ -37,20 +38,19 @@ class SharedStepSQP(GaussNewtonSQP):
 
     def step_function(self, max_iterations: int) -> NumericFunction:
         """The problem's fused step for this cap, built by the first follower that asks."""
-        f = self._shared.get(max_iterations)
-        if f is None:
-            f = super().step_function(max_iterations)
-            self._shared[max_iterations] = f
-        return f
+        build = super().step_function
+        return self._from_shared(max_iterations, lambda: build(max_iterations))
 
     def mapped_step_function(self, max_iterations: int, m: int) -> MappedFunction:
         """The problem's mapped fused step for this cap and ``m``, made by the first to ask."""
-        key = ("mapped", max_iterations, m)
-        f = self._shared.get(key)
-        if f is None:
-            f = super().mapped_step_function(max_iterations, m)
-            self._shared[key] = f
-        return f
+        build = super().mapped_step_function
+        return self._from_shared(("mapped", max_iterations, m), lambda: build(max_iterations, m))
+
+    def _from_shared(self, key: Any, build: Callable[[], Any]) -> Any:
+        """``shared[key]``, built and stored first if no follower has asked for it yet."""
+        if key not in self._shared:
+            self._shared[key] = build()
+        return self._shared[key]
 
 
 def follower_solver(problem: MPCProblem, shared: dict[Any, Any]) -> GaussNewtonSQP | IpoptSolver:

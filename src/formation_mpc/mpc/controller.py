@@ -63,7 +63,7 @@ from formation_mpc.mpc.problem import (
     MPCProblem,
     MPCSettings,
 )
-from formation_mpc.mpc.sqp import Bound, GaussNewtonSQP, SolveResult, make_solver
+from formation_mpc.mpc.sqp import GaussNewtonSQP, SolveResult, StepResult, make_solver
 
 __all__ = [
     "BEST_START_FACTOR",
@@ -95,9 +95,7 @@ _Solved = tuple[
 ]
 
 
-def _solved_of(
-    step: tuple[bool, NDArray[np.float64], SolveResult, list[NDArray[np.float64]], Bound],
-) -> _Solved:
+def _solved_of(step: StepResult) -> _Solved:
     """What :meth:`FormationMPC._solve` returns, from a fused step's result (``solve_step``)."""
     rolled, _, res, finish_out, bound = step
     return "rollout" if rolled else "eq13", res, finish_out, bound, "", res.status

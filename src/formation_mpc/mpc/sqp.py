@@ -89,6 +89,11 @@ class SolveResult:
     history: list[float] = field(default_factory=list)
 
 
+#: What :meth:`GaussNewtonSQP.solve_step` returns: whether the roll-out was chosen, the first
+#: guess, the result, the outputs of ``finish_fn`` on it, and the bound.
+StepResult = tuple[bool, NDArray[np.float64], SolveResult, list[NDArray[np.float64]], Bound]
+
+
 @contextlib.contextmanager
 def _quiet_stdout() -> Iterator[None]:
     """Silence the process's standard output (file descriptor 1) for the block."""
@@ -355,13 +360,7 @@ class GaussNewtonSQP:
         max_iterations: int,
         best: bool,
         factor: float,
-    ) -> tuple[
-        bool,
-        NDArray[np.float64],
-        SolveResult,
-        list[NDArray[np.float64]],
-        tuple[float, bool],
-    ]:
+    ) -> StepResult:
         """:meth:`step_function` evaluated.
 
         Returns:
@@ -392,7 +391,7 @@ class GaussNewtonSQP:
         max_iterations: int,
         best: Sequence[bool],
         factor: float | Sequence[float],
-    ) -> list[tuple[bool, NDArray[np.float64], SolveResult, list[NDArray[np.float64]], Bound]]:
+    ) -> list[StepResult]:
         """:meth:`solve_step` of several problems, in one call of the mapped step function.
 
         ``best`` and ``factor`` are per problem (``factor`` may be one for all).
@@ -418,9 +417,7 @@ class GaussNewtonSQP:
         return [self._step_result(out, share) for out in points]
 
     @staticmethod
-    def _step_result(
-        out: list[NDArray[np.float64]], solve_time: float
-    ) -> tuple[bool, NDArray[np.float64], SolveResult, list[NDArray[np.float64]], Bound]:
+    def _step_result(out: list[NDArray[np.float64]], solve_time: float) -> StepResult:
         """What :meth:`solve_step` returns, from the step function's results."""
         use_roll, start, u, it, code, J, h, history = out[:8]
         status = STEP_STATUSES[int(code[0])]
