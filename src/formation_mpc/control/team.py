@@ -17,6 +17,7 @@ of this changes a number, to the last bit.
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import itertools
 import os
@@ -28,6 +29,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from formation_mpc.control.gaps import bridge_gaps
 from formation_mpc.control.parallel import ParallelTeam, PartStep, split
 from formation_mpc.control.safety import SafetyFilter, SafetyOutcome
 from formation_mpc.control.solvers import follower_solver
@@ -149,8 +151,12 @@ class TeamMPC:
         graph: The formation graph.
         robot: Limits and hand-point offset (all robots alike).
         settings: MPC settings (``P``, ``S``, ``K`` of length 2).
-        avoidance: Collision-avoidance settings, or ``None`` for none.
-        obstacles: Circular obstacles ``(m, 3)`` as ``x, y, radius``.
+        avoidance: Collision-avoidance settings, or ``None`` for none. Its
+            ``n_obstacles`` must cover ``obstacles``; it is raised to cover the fillers of
+            :attr:`planning_obstacles` as well.
+        obstacles: Circular obstacles ``(m, 3)`` as ``x, y, radius``. With ``avoidance``,
+            the plans keep clear of them and of fillers in the gaps between them too narrow
+            for a plan to pass (:attr:`planning_obstacles`); the safety filter, of them.
         compile: Compile the problems to C (see :class:`FormationMPC`).
         avoidance_order: Whom a follower keeps clear of (see :meth:`keeps_clear_of`):
             ``"priority"`` (default), the followers ahead of it in the graph's order (its
@@ -209,6 +215,15 @@ class TeamMPC:
         )
         if avoidance is not None and avoidance.n_obstacles < len(self.obstacles):
             raise ConfigurationError("avoidance.n_obstacles", "fewer slots than obstacles")
+        #: What the followers' plans keep clear of: :attr:`obstacles`, and fillers in the
+        #: gaps between them that no plan can pass (:func:`~formation_mpc.control.gaps.
+        #: bridge_gaps`, for a passage of the safety radius plus twice the plans' margin).
+        self.planning_obstacles = self.obstacles
+        if avoidance is not None and len(self.obstacles):
+            passage = avoidance.safety_radius + 2.0 * avoidance.margin
+            self.planning_obstacles = bridge_gaps(self.obstacles, passage)
+            if avoidance.n_obstacles < len(self.planning_obstacles):
+                avoidance = dataclasses.replace(avoidance, n_obstacles=len(self.planning_obstacles))
         self.avoidance = avoidance
         #: The last check on every command (``None``: no avoidance, no obstacles, or off).
         self.safety: SafetyFilter | None = None
@@ -494,7 +509,7 @@ class TeamMPC:
             [poses[r][None, :] for r in rows],
             [self._track_of(n, leader_track, shared) for n in names],
             [shared.centres(nearest) if nearest else None for nearest in clear],
-            self.obstacles,
+            self.planning_obstacles,
         )
         commands = np.array([u[0] for u, _ in solved]).reshape(-1, 2)
         infos = [i for _, i in solved]

@@ -95,10 +95,16 @@ _Solved = tuple[
 ]
 
 
+#: The names of a step's first guess (``StepInfo.extra["warm_start"]``), by the fused
+#: step's index: eq. 13's plan, the feed-forward roll-out, an escape start (a stopped
+#: follower near an obstacle, see :meth:`~formation_mpc.mpc.problem.MPCProblem._escape`).
+FIRST_GUESSES = ("eq13", "rollout", "escape")
+
+
 def _solved_of(step: StepResult) -> _Solved:
     """What :meth:`FormationMPC._solve` returns, from a fused step's result (``solve_step``)."""
     rolled, _, res, finish_out, bound = step
-    return "rollout" if rolled else "eq13", res, finish_out, bound, "", res.status
+    return FIRST_GUESSES[rolled], res, finish_out, bound, "", res.status
 
 
 #: What :meth:`FormationMPC._store_finish` returns.
@@ -583,12 +589,12 @@ class FormationMPC:
         if self.settings.warm_start != "best" or not np.all(np.isfinite(p)):
             return guess, "eq13"
         rho = getattr(self.solver, "penalty", 10.0)
-        roll, mg, mr, _, _ = self.problem.numeric("start_fn")(guess, p, self._K, rho)
+        roll, mg, mr, _, _, esc = self.problem.numeric("start_fn")(guess, p, self._K, rho)
         if not np.all(np.isfinite(roll)):
             return guess, "eq13"
         m_guess, m_roll = float(mg[0]), float(mr[0])
         if np.isfinite(m_roll) and not (m_guess <= self.settings.start_factor * m_roll):
-            return roll, "rollout"
+            return roll, FIRST_GUESSES[1 + int(esc[0])]
         return guess, "eq13"
 
     @staticmethod

@@ -153,6 +153,9 @@ class MPCSettings:
             the roll-out is then taken only where the constructed plan is trapped, and the
             closed-loop cost changes by at most 0.01%). 1 takes whichever is lower; teams
             with collision avoidance default to it (see ``docs/settings.md``).
+        escape: With obstacle slots (teams' avoidance), offer a follower stopped facing
+            an obstacle the turn-then-drive first guesses of
+            :meth:`MPCProblem._escape` (default off; teams with obstacles default to on).
     """
 
     horizon: float = 2.0
@@ -171,6 +174,7 @@ class MPCSettings:
     guess_law: str = "auto"
     region_penalty: float | None = None
     start_factor: float = 10.0
+    escape: bool = False
 
     #: Most prediction intervals a horizon may hold; more is surely a typo.
     max_intervals = 10_000
@@ -365,7 +369,8 @@ class MPCProblem:
             interval and, for the next guess and the published plan, 1 when the last
             interval is not the unsaturated law.
         start_fn: ``(guess, p, K, rho) -> (roll-out, merit of guess, merit of roll-out, J of
-            guess, h of guess)``.
+            guess, h of guess, escaped)``: with obstacle slots, a stopped follower's
+            "roll-out" may be an escape start (``escaped`` 1; see :meth:`_escape`).
         qp_form: ``"dense"`` or ``"structured"``: the form of the SQP's QP
             (:attr:`MPCSettings.qp` resolved).
         qp_fn: ``(u, p, reg, rho) -> (H, g, A, ubA, J, h)``: the Gauss-Newton QP of one SQP
@@ -381,6 +386,11 @@ class MPCProblem:
 
     #: Step lengths tried by the backtracking line search, longest first.
     alphas = tuple(0.5**k for k in range(9))
+    #: Intervals of turning on the spot of the escape starts (see :meth:`_escape`).
+    ESCAPE_SPINS = (1, 2, 4)
+    #: A follower counts as stopped (for :meth:`_escape`) with every ``v`` of its last
+    #: command within this share of the speed range of the lowest speed.
+    ESCAPE_STOPPED = 0.01
 
     def __init__(
         self,
@@ -694,19 +704,87 @@ class MPCProblem:
 
         # The constructed plan's own cost and region values are the certificate's bound.
         J_guess, h_guess = self.merit_parts_fn(guess_sym, p)
+        alt, m_alt = roll_v, merit(*self.merit_parts_fn(roll_v, p))
+        escaped: ca.SX = ca.SX(0)
+        if self.n_ob and self.settings.escape:
+            alt, m_alt, escaped = self._escape(alt, m_alt, guess_sym, p, parts, merit)
         self.start_fn = ca.Function(
             "fmpc_start",
             [guess_sym, p, gains, rho],
-            [
-                roll_v,
-                merit(J_guess, h_guess),
-                merit(*self.merit_parts_fn(roll_v, p)),
-                J_guess,
-                h_guess,
-            ],
+            [alt, merit(J_guess, h_guess), m_alt, J_guess, h_guess, escaped],
         )
         self._build_finish(u, p, gains, pred, (J, h, tail, tail_ff, sing), N, nf, nu)
         self.nlp = {"x": u, "p": p, "f": J, "g": h}
+
+    def _escape(
+        self,
+        roll: ca.SX,
+        m_roll: ca.SX,
+        guess: ca.SX,
+        p: ca.SX,
+        parts: dict[str, Any],
+        merit: Any,
+    ) -> tuple[ca.SX, ca.SX, ca.SX]:
+        """The roll-out, or for a stopped follower a turn-then-drive start, whichever is better.
+
+        A follower that has stopped facing an obstacle (it does not reverse) sits in a
+        local minimum of its problem: at ``v = 0`` its plan's centre does not move with the
+        turn rate, so the Gauss-Newton steps see no way round, and the roll-out of the
+        feed-forward law drives its hand point straight back at the obstacle. Such a
+        follower (every ``v`` of the last command and of the first interval of eq. 13's
+        plan within :attr:`ESCAPE_STOPPED` of the lowest, and facing an obstacle, its
+        centre within 60 degrees of the heading, within one interval at ``v_max`` of the
+        obstacle's clearance: its radius plus ``safety_radius / 2`` plus the margin) is
+        offered, besides the roll-out, the plans that turn on the spot at
+        ``+-w_max`` for each of :attr:`ESCAPE_SPINS` intervals and then drive straight at
+        ``v_max``; the one of lowest merit replaces the roll-out when its merit is lower.
+        The choice between the result and eq. 13's plan is then made as for the roll-out
+        (``warm_start: best``, ``start_factor``), and the solver starts from it (the
+        step's diagnostics then name its first guess ``escape``). Built for problems with
+        obstacle slots and :attr:`MPCSettings.escape`.
+
+        Returns:
+            The alternative first guess, its merit, and 1 where it is an escape start.
+        """
+        N, nf = self.N, self.model.n_followers
+        lo, hi = self.robot.lower, self.robot.upper
+        u_last = parts["u_last"]
+        v_spin = float(np.clip(0.0, lo[0], hi[0]))
+        best, m_best = roll, m_roll
+        for sign in (1.0, -1.0):
+            for k in self.ESCAPE_SPINS:
+                if k >= N:
+                    continue
+                spin = np.tile([v_spin, sign * hi[1]], nf)
+                drive = np.tile([hi[0], 0.0], nf)
+                cand = ca.DM(np.concatenate([np.tile(spin, k), np.tile(drive, N - k)]))
+                m_c = merit(*self.merit_parts_fn(cand, p))
+                better = m_c < m_best
+                best = ca.if_else(better, cand, best)
+                m_best = ca.if_else(better, m_c, m_best)
+        # Stopped, and planning to stay for the next interval: every v of the last command
+        # and of the first interval of eq. 13's plan at the lowest speed.
+        slow = lo[0] + self.ESCAPE_STOPPED * (hi[0] - lo[0])
+        planned = guess[: 2 * nf]
+        stopped = ca.logic_and(ca.mmax(u_last[0::2]) <= slow, ca.mmax(planned[0::2]) <= slow)
+        # ... and near an obstacle: within one interval's travel of its clearance.
+        av = self.avoidance
+        assert av is not None
+        poses0, obst = parts["poses0"], parts["obst"]
+        reach = 0.5 * av.safety_radius + av.margin + hi[0] * self.dt
+        near = ca.SX(0)
+        for f in range(nf):
+            heading = poses0[3 * f + 2]
+            for j in range(self.n_ob):
+                dx = obst[3 * j] - poses0[3 * f]
+                dy = obst[3 * j + 1] - poses0[3 * f + 1]
+                dist = ca.sqrt(dx * dx + dy * dy)
+                gap = dist - obst[3 * j + 2] - reach
+                # ... and facing it: its centre within 60 degrees of the heading.
+                ahead = ca.cos(heading) * dx + ca.sin(heading) * dy >= 0.5 * dist
+                near = ca.logic_or(near, ca.logic_and(gap <= 0, ahead))
+        use = ca.logic_and(ca.logic_and(stopped, near), m_best < m_roll)
+        return ca.if_else(use, best, roll), ca.if_else(use, m_best, m_roll), use
 
     def _build_finish(
         self,

@@ -91,7 +91,7 @@ class SolveResult:
 
 #: What :meth:`GaussNewtonSQP.solve_step` returns: whether the roll-out was chosen, the first
 #: guess, the result, the outputs of ``finish_fn`` on it, and the bound.
-StepResult = tuple[bool, NDArray[np.float64], SolveResult, list[NDArray[np.float64]], Bound]
+StepResult = tuple[int, NDArray[np.float64], SolveResult, list[NDArray[np.float64]], Bound]
 
 
 @contextlib.contextmanager
@@ -277,7 +277,9 @@ class GaussNewtonSQP:
         of first guess (the roll-out when ``best`` is 1 and its merit is ``factor`` times
         lower, as :meth:`FormationMPC._first_guess`), then :meth:`solve` with the main QP
         solver only (no time budget), then the problem's ``finish_fn`` on the result.
-        ``rolled`` is 1 for the roll-out, ``status`` an index into :data:`STEP_STATUSES`,
+        ``rolled`` is 1 for the roll-out (2 for an escape start, see
+        :meth:`~formation_mpc.mpc.problem.MPCProblem._escape`), ``status`` an index into
+        :data:`STEP_STATUSES`,
         ``history`` the merit after each accepted iteration (NaN after the last), ``bound``
         the cost of ``guess`` (the constructed plan) and 1 when it ends in the terminal
         region (values up to :data:`~formation_mpc.mpc.problem.IN_REGION_TOL`): the
@@ -296,7 +298,9 @@ class GaussNewtonSQP:
         gains = ca.MX.sym("K", prob.model.nz)
         best = ca.MX.sym("best")
         factor = ca.MX.sym("factor")
-        roll, m_guess, m_roll, J_guess, h_guess = prob.start_fn(guess, p, gains, self.penalty)
+        roll, m_guess, m_roll, J_guess, h_guess, escaped = prob.start_fn(
+            guess, p, gains, self.penalty
+        )
         finite_roll = ca.logic_and(ca.sum1(ca.fabs(roll) < ca.inf) == n, ca.fabs(m_roll) < ca.inf)
         use_roll = ca.logic_and(
             ca.logic_and(best, finite_roll), ca.logic_not(m_guess <= factor * m_roll)
@@ -337,7 +341,7 @@ class GaussNewtonSQP:
             f"fmpc_step_{max_iterations}",
             [guess, p, gains, best, factor],
             [
-                use_roll,
+                use_roll * (1 + escaped),
                 start,
                 u_out,
                 state[n + 1],
@@ -436,7 +440,7 @@ class GaussNewtonSQP:
             history=hist,
         )
         bound = out[8]
-        return bool(use_roll[0]), start, res, out[9:], (float(bound[0]), bool(bound[1]))
+        return int(use_roll[0]), start, res, out[9:], (float(bound[0]), bool(bound[1]))
 
     def solve(
         self,

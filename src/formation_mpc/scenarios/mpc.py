@@ -91,6 +91,9 @@ class MpcConfig(Section):
         start_factor: How many times lower the roll-out's merit must be for a step to start
             from it (``warm_start: best``), >= 1; default 10, for teams with collision
             avoidance 1 (see :attr:`MPCSettings.start_factor`).
+        escape: Offer a follower stopped facing an obstacle first guesses that turn on
+            the spot before they drive (see :attr:`MPCSettings.escape`); default off, for
+            teams with obstacles on.
     """
 
     horizon: Number
@@ -114,6 +117,7 @@ class MpcConfig(Section):
     guess_law: GuessLaw = "auto"
     region_penalty: Number | None = None
     start_factor: Number = 10.0
+    escape: StrictBool = False
 
     @model_validator(mode="after")
     def _settings_build(self) -> MpcConfig:
@@ -165,6 +169,7 @@ class MpcConfig(Section):
             "guess_law": self.guess_law,
             "region_penalty": self.region_penalty,
             "start_factor": self.start_factor,
+            "escape": self.escape,
         }
         values.update(overrides)
         return MPCSettings(**values)

@@ -22,6 +22,7 @@ from formation_mpc.scenarios.fields import (
 __all__ = [
     "DEFAULT_AVOIDANCE_ORDER",
     "DEFAULT_AVOIDANCE_WEIGHT",
+    "DEFAULT_TEAM_ESCAPE",
     "DEFAULT_TEAM_RATE_WEIGHT",
     "DEFAULT_TEAM_START_FACTOR",
     "MAX_TEAM_SIZE",
@@ -51,6 +52,13 @@ DEFAULT_TEAM_RATE_WEIGHT: tuple[float, float] = (0.1, 0.05)
 #: ``mpc.start_factor`` for the same teams: every step starts from the better of the
 #: constructed plan and the feed-forward roll-out (the paper's scenarios keep 10).
 DEFAULT_TEAM_START_FACTOR: float = 1.0
+
+#: ``mpc.escape`` for team scenarios with obstacles: a follower stopped facing an obstacle
+#: (robots do not reverse) is offered first guesses that turn on the spot before they drive.
+#: Without them a follower whose slot lay behind an obstacle, or two obstacles too close to
+#: pass between, stopped facing it for the rest of the run (0.1 m gap across a line
+#: leader's path: 7.8 m from its slot at the end; see ``tests/test_gaps.py``).
+DEFAULT_TEAM_ESCAPE: bool = True
 
 #: Values of ``avoidance_order``: those of :data:`formation_mpc.control.team.AVOIDANCE_ORDERS`
 #: (a test keeps the two equal; a ``Literal`` cannot be built from a tuple for type checkers).

@@ -27,6 +27,7 @@ from formation_mpc.scenarios.mpc import MpcConfig
 from formation_mpc.scenarios.robot import RobotConfig
 from formation_mpc.scenarios.starts import MIN_START_SEPARATION, start_problems
 from formation_mpc.scenarios.team import (
+    DEFAULT_TEAM_ESCAPE,
     DEFAULT_TEAM_RATE_WEIGHT,
     DEFAULT_TEAM_START_FACTOR,
     MAX_TEAM_SIZE,
@@ -268,7 +269,9 @@ def team_mpc(mpc: MpcConfig, data: Mapping[str, Any]) -> MpcConfig:
     A team with collision avoidance (a ``safety_radius`` or ``obstacles``) whose section
     gives no ``rate_weight`` gets :data:`~formation_mpc.scenarios.team.DEFAULT_TEAM_RATE_WEIGHT`,
     and none ``start_factor``
-    :data:`~formation_mpc.scenarios.team.DEFAULT_TEAM_START_FACTOR`; every other section is
+    :data:`~formation_mpc.scenarios.team.DEFAULT_TEAM_START_FACTOR`; one with obstacles that
+    gives no ``escape`` gets :data:`~formation_mpc.scenarios.team.DEFAULT_TEAM_ESCAPE`; every
+    other section is
     returned as it is (the paper's cost and first guesses).
 
     Args:
@@ -285,4 +288,6 @@ def team_mpc(mpc: MpcConfig, data: Mapping[str, Any]) -> MpcConfig:
         update["rate_weight"] = DEFAULT_TEAM_RATE_WEIGHT
     if "start_factor" not in given:
         update["start_factor"] = DEFAULT_TEAM_START_FACTOR
+    if data.get("obstacles") and "escape" not in given:
+        update["escape"] = DEFAULT_TEAM_ESCAPE
     return mpc.model_copy(update=update) if update else mpc

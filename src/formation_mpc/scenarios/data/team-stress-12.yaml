@@ -14,6 +14,12 @@
 # first-guess default, start_factor 1): (0.1, 0.1), set here, 0 steps a minute; the teams'
 # default (0.1, 0.05) 5.3; (0.2, 0.1) 4. The leader passes the last obstacles at 52 s; every
 # link has settled by 67 s.
+#
+# It turns the escape starts of teams with obstacles off (escape: false): with them, robots
+# stopped facing obstacles in the squeezes after 50 s turn away, and an l-l back robot ends
+# up on the wrong side of its two refs (the mirror image of its slot, which the two distances
+# cannot tell apart), held there by the robot ahead of it: 0.27 m off at the end, not
+# settled. An l-l link does not bring a follower back across its refs' line.
 name: team-stress-12
 description: "12-robot diamond chain (l-psi and l-l links) behind a sinusoid leader through nine obstacles; safety radius 0.3 m"
 model: team
@@ -32,4 +38,4 @@ obstacles:
   - {center: [7.0, 0.86], radius: 0.2}     # on the path
   - {center: [9.0, 1.38], radius: 0.35}    # a pair at x = 9
   - {center: [9.0, -0.52], radius: 0.35}
-mpc: {horizon: 2.0, step: 0.2, max_iterations: 5, P: [0.5, 0.5], S: [1, 1], K: [0.8, 0.8], terminal_region: true, rate_weight: [0.1, 0.1]}
+mpc: {horizon: 2.0, step: 0.2, max_iterations: 5, P: [0.5, 0.5], S: [1, 1], K: [0.8, 0.8], terminal_region: true, rate_weight: [0.1, 0.1], escape: false}
