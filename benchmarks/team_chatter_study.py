@@ -12,13 +12,18 @@ written from the documented patterns on the documented leaders (spacing 0.5 m un
   through a gap, a diamond of 6 (spacing 0.6 m) behind a sinusoid, and three more wedges of
   7 behind a sinusoid past three obstacles each.
 
-Per run: the worst robot's chatter measure (steps a minute, ``metrics.json``'s
-``chatter_max``) and which robot, the settling time of the last link, the closest two robots
-and the closest centre to an obstacle's edge. ``--rate-weight`` and ``--start-factor``
-override the scenarios' own values (the shipped ``team-paper-fig2``, which has no
-avoidance, keeps its own). About 6 minutes:
+Per run: the kinds of feasibility warning (``warned``), the worst robot's chatter measure
+(steps a minute, ``metrics.json``'s ``chatter_max``) and which robot, the settling time of
+the last link, the closest two robots and the closest centre to an obstacle's edge.
+``--rate-weight``, ``--start-factor`` and ``--max-iterations`` override the scenarios' own
+values (the shipped ``team-paper-fig2``, which has no avoidance, keeps its own). About 6 minutes.
+
+``--random K --seed S`` runs instead K teams drawn at random from the same patterns and
+leaders (:func:`random_teams`), most through obstacles beside the leader's path: formations
+nobody tuned anything for, the held-out check of the defaults.
 
     python benchmarks/team_chatter_study.py [--rate-weight 0.1,0] [--start-factor 10]
+    python benchmarks/team_chatter_study.py --random 24 --seed 1
 """
 
 from __future__ import annotations
@@ -29,10 +34,12 @@ import tempfile
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import yaml
-from _common import RESULTS, machine_info, team_doc, write_json
+from _common import RESULTS, TEAM_LEADERS, machine_info, team_doc, write_json
 
 from formation_mpc.apps.robustness import _summary
+from formation_mpc.leaders import make_leader
 from formation_mpc.results.metrics import compute_metrics
 from formation_mpc.scenarios import load_scenario
 from formation_mpc.scenarios.building import build_team_controller
@@ -111,6 +118,54 @@ def user_teams() -> list[dict[str, Any]]:
     return teams
 
 
+PATTERNS = ("wedge", "column", "line", "diamond")
+
+
+def random_teams(k: int, seed: int) -> list[dict[str, Any]]:
+    """``k`` teams drawn at random (seeded) from the documented patterns and leaders.
+
+    Per team: a pattern, a leader, 3 to 9 robots (a diamond 3, 6 or 9), spacing 0.45 to
+    0.7 m, a start offset of 0.4 to 1.2 m behind the leader with up to 0.4 m sideways, and in
+    two of three teams 2 to 4 obstacles (radius 0.2 to 0.35 m) beside points of the leader's
+    path between 8 s and 25 s before the end, each 0 to 0.8 m off it (so a link may put a
+    robot into one).
+    """
+    rng = np.random.default_rng(seed)
+    teams = []
+    for i in range(k):
+        pattern = PATTERNS[rng.integers(len(PATTERNS))]
+        leader = list(TEAM_LEADERS)[rng.integers(len(TEAM_LEADERS))]
+        n = int(rng.integers(3, 10))
+        if pattern == "diamond":  # a diamond groups its robots in threes
+            n = 3 * int(rng.integers(1, 4))
+        duration = 60.0
+        obstacles: list[tuple[tuple[float, float], float]] = []
+        if rng.random() < 2 / 3:
+            path = make_leader(TEAM_LEADERS[leader])
+            times = np.sort(rng.uniform(8.0, duration - 25.0, int(rng.integers(2, 5))))
+            track = path.sample(times)
+            for x, y, th in track.poses:
+                off = rng.uniform(-0.8, 0.8)
+                c = (round(float(x - off * np.sin(th)), 2), round(float(y + off * np.cos(th)), 2))
+                obstacles.append((c, round(float(rng.uniform(0.2, 0.35)), 2)))
+        teams.append(
+            team_doc(
+                f"random{seed}-{i}-{pattern}{n}-{leader}",
+                pattern,
+                n,
+                leader,
+                duration,
+                spacing=round(float(rng.uniform(0.45, 0.7)), 2),
+                offset=(
+                    round(float(-rng.uniform(0.4, 1.2)), 2),
+                    round(float(rng.uniform(-0.4, 0.4)), 2),
+                ),
+                obstacles=obstacles,
+            )
+        )
+    return teams
+
+
 def run_case(path: str, overrides: dict[str, Any]) -> dict[str, Any]:
     """One clean run's chatter, settling and clearances."""
     sc = load_scenario(path)
@@ -122,6 +177,9 @@ def run_case(path: str, overrides: dict[str, Any]) -> dict[str, Any]:
     chatter = m.get("chatter", {})
     clear = [float(v) for v in res.diagnostics.get("min_clearance", []) if v != ""]
     return {
+        # Where the feasibility check says the slots need more than the robots can do (the
+        # issue then asks for recovery within 15 s of the warned interval, not settling).
+        "warned": sorted({w.kind for w in sc.feasibility_warnings()}),
         "chatter_max": m.get("chatter_max"),
         "worst_robot": max(chatter, key=chatter.get) if chatter else None,
         "settling_time": s["settling_time"],
@@ -136,6 +194,11 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--rate-weight", help="r_v,r_w for every team with avoidance")
     parser.add_argument("--start-factor", type=float, help="for every team with avoidance")
+    parser.add_argument("--max-iterations", type=int, help="for every team with avoidance")
+    parser.add_argument(
+        "--random", type=int, default=0, metavar="K", help="run K random teams instead"
+    )
+    parser.add_argument("--seed", type=int, default=0, help="of the random teams")
     parser.add_argument("--out", default=str(RESULTS / "team_chatter.json"))
     args = parser.parse_args()
     overrides: dict[str, Any] = {}
@@ -143,10 +206,12 @@ def main() -> None:
         overrides["rate_weight"] = tuple(float(x) for x in args.rate_weight.split(","))
     if args.start_factor is not None:
         overrides["start_factor"] = args.start_factor
+    if args.max_iterations is not None:
+        overrides["max_iterations"] = args.max_iterations
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
-        paths = [(name, name) for name in SHIPPED]
-        for doc in user_teams():
+        paths = [] if args.random else [(name, name) for name in SHIPPED]
+        for doc in random_teams(args.random, args.seed) if args.random else user_teams():
             path = Path(tmp) / f"{doc['name']}.yaml"
             path.write_text(yaml.safe_dump(doc))
             paths.append((doc["name"], str(path)))
@@ -156,7 +221,13 @@ def main() -> None:
             print(json.dumps(row), flush=True)
     chatty = [r["case"] for r in rows if (r["chatter_max"] or 0) > 1.0]
     unsettled = [r["case"] for r in rows if r["settling_time"] is None]
-    summary = {"runs": len(rows), "chatter_over_1": chatty, "not_settled": unsettled}
+    unwarned = [c for c in unsettled if not next(r for r in rows if r["case"] == c)["warned"]]
+    summary = {
+        "runs": len(rows),
+        "chatter_over_1": chatty,
+        "not_settled": unsettled,
+        "not_settled_unwarned": unwarned,
+    }
     print(json.dumps(summary))
     out = {"machine": machine_info(), "overrides": overrides, "summary": summary, "rows": rows}
     write_json(Path(args.out), out)
