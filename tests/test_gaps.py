@@ -158,7 +158,8 @@ mpc: {horizon: 2.0, step: 0.2, P: [0.5, 0.5], S: [1, 1], K: [0.8, 0.8]}
 
 def test_a_column_gets_round_a_wall_across_its_path():
     # Two obstacles 0.1 m apart straight across the path: before, the first follower
-    # stopped facing them and was 7.8 m from its slot at the end.
+    # stopped facing them for good, 7.7 m from its slot over the last 10 s (7.8 m with the
+    # fillers and no escape starts).
     sc = load_scenario_text(WALL)
     res = simulate(sc, build_team_controller(sc, workers=1))
     m = compute_metrics(res)

@@ -57,7 +57,7 @@ DEFAULT_TEAM_START_FACTOR: float = 1.0
 #: (robots do not reverse) is offered first guesses that turn on the spot before they drive.
 #: Without them a follower whose slot lay behind an obstacle, or two obstacles too close to
 #: pass between, stopped facing it for the rest of the run (0.1 m gap across a line
-#: leader's path: 7.8 m from its slot at the end; see ``tests/test_gaps.py``).
+#: leader's path: 7.8 m from its slot over the last 10 s; see ``tests/test_gaps.py``).
 DEFAULT_TEAM_ESCAPE: bool = True
 
 #: Values of ``avoidance_order``: those of :data:`formation_mpc.control.team.AVOIDANCE_ORDERS`
