@@ -199,8 +199,13 @@ def main() -> None:
         "--random", type=int, default=0, metavar="K", help="run K random teams instead"
     )
     parser.add_argument("--seed", type=int, default=0, help="of the random teams")
-    parser.add_argument("--out", default=str(RESULTS / "team_chatter.json"))
+    parser.add_argument(
+        "--out", help="default results/team_chatter.json (random: team_chatter_random<S>.json)"
+    )
     args = parser.parse_args()
+    if args.out is None:
+        name = f"team_chatter_random{args.seed}.json" if args.random else "team_chatter.json"
+        args.out = str(RESULTS / name)
     overrides: dict[str, Any] = {}
     if args.rate_weight:
         overrides["rate_weight"] = tuple(float(x) for x in args.rate_weight.split(","))

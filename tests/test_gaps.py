@@ -27,6 +27,11 @@ from formation_mpc.scenarios.simulation import simulate
 ROBOT = RobotSpec(d=0.1, v_max=0.8, w_max=np.pi / 2)
 
 
+def _grown(circles, passage):
+    """The circles as the plans keep clear of them: grown by half the passage."""
+    return circles + np.array([0.0, 0.0, 0.5 * passage])
+
+
 def _depth(circles, points):
     """How deep each point lies inside the union of the circles (< 0: outside)."""
     d = np.hypot(points[:, None, 0] - circles[None, :, 0], points[:, None, 1] - circles[None, :, 1])
@@ -41,10 +46,18 @@ def test_a_narrow_gap_is_filled_and_a_wide_one_left_open():
     assert len(fillers) > 0
     # Only the first pair (gap 0.1 m < 0.4 m) is bridged; the second (0.6 m) is not.
     assert np.all(np.abs(fillers[:, 0]) < 1e-12)
-    # The segment between the centres is inside the union: halfway between two fillers
-    # (at most 0.75 radii apart) a point of it lies at least 1 - 0.75 / 2 radii deep.
+    # The segment between the centres is inside what the plans keep clear of (each circle
+    # grown by half the passage): halfway between two fillers (at most 0.5 grown radii
+    # apart) a point of it lies at least 1 - 0.5 / 2 grown radii deep.
     seg = np.column_stack([np.zeros(201), np.linspace(-0.3, 0.3, 201)])
-    assert _depth(out, seg).min() >= (1 - 0.375) * 0.25 - 1e-12
+    assert _depth(_grown(out, 0.4), seg).min() >= (1 - 0.25) * (0.25 + 0.2) - 1e-12
+
+
+def test_a_tiny_obstacle_needs_few_fillers():
+    # Spaced on the grown radius: a 1 mm obstacle 0.15 m from a large one's edge (601
+    # fillers when they were spaced on 0.75 of the smaller radius itself) takes four.
+    out = bridge_gaps(np.array([[0.0, 0.0, 1e-3], [0.45, 0.0, 0.3]]), 0.4)
+    assert len(out) - 2 == 4
 
 
 def test_pairs_that_overlap_are_bridged_but_nested_ones_are_not():
@@ -72,12 +85,13 @@ def test_bridged_pairs_are_closed_along_their_centre_line(r1, r2, gap, angle, pa
     if dist - r1 - r2 >= passage or dist <= abs(r1 - r2):
         assert len(out) == 2  # passable (or nested): left alone
         return
-    # Closed: every point of the centre line lies inside the union, at least 1 - 0.75 / 2
-    # of the smaller radius deep (the first test's bound; the fillers' radii lie between
-    # the two and their spacing is 0.75 of the smaller).
+    # Closed: every point of the centre line lies inside the grown union, at least
+    # 1 - 0.5 / 2 of the smaller grown radius deep (the first test's bound; the fillers'
+    # radii lie between the two and their spacing is 0.5 of the smaller grown one).
     f = np.linspace(0.0, 1.0, 301)
     seg = f[:, None] * c2[None, :]
-    assert np.all(_depth(out, seg) >= (1 - 0.375) * min(r1, r2) - 1e-12)
+    grown = min(r1, r2) + 0.5 * passage
+    assert np.all(_depth(_grown(out, passage), seg) >= (1 - 0.25) * grown - 1e-12)
 
 
 def _wedge_of_one():

@@ -21,7 +21,7 @@ from numpy.typing import ArrayLike, NDArray
 __all__ = ["bridge_gaps"]
 
 
-def bridge_gaps(obstacles: ArrayLike, passage: float, spacing: float = 0.75) -> NDArray[np.float64]:
+def bridge_gaps(obstacles: ArrayLike, passage: float, spacing: float = 0.5) -> NDArray[np.float64]:
     """The obstacles, followed by filler circles in every gap narrower than ``passage``.
 
     Args:
@@ -29,7 +29,10 @@ def bridge_gaps(obstacles: ArrayLike, passage: float, spacing: float = 0.75) -> 
         passage: Width (m) a plan needs between two obstacles' edges; pairs with a smaller
             gap (overlapping ones included) are bridged, unless one contains the other.
         spacing: Distance between fillers, as a fraction of the smaller radius of the pair
-            (the boundary dips between two fillers by about ``spacing^2 / 8`` of it).
+            grown by half the passage (the clearance a plan keeps from each edge): the
+            boundary the plans see dips between two fillers by about ``spacing^2 / 8`` of
+            that radius (3% at 0.5), and a tiny obstacle does not call for hundreds of
+            fillers.
 
     Returns:
         ``(m + k, 3)``: the obstacles unchanged, then the ``k`` fillers, pair by pair in the
@@ -44,7 +47,7 @@ def bridge_gaps(obstacles: ArrayLike, passage: float, spacing: float = 0.75) -> 
             small = min(ri, rj)
             if dist - ri - rj >= passage or dist <= abs(ri - rj) or small <= 0:
                 continue
-            k = int(np.ceil(dist / (spacing * small))) - 1
+            k = int(np.ceil(dist / (spacing * (small + 0.5 * passage)))) - 1
             if k < 1:
                 continue
             f = np.arange(1, k + 1) / (k + 1)

@@ -389,7 +389,8 @@ class MPCProblem:
     #: Intervals of turning on the spot of the escape starts (see :meth:`_escape`).
     ESCAPE_SPINS = (1, 2, 4)
     #: A follower counts as stopped (for :meth:`_escape`) with every ``v`` of its last
-    #: command within this share of the speed range of the lowest speed.
+    #: command within this share of the speed range of 0 (of the nearest limit, if 0 is
+    #: out of range).
     ESCAPE_STOPPED = 0.01
 
     def __init__(
@@ -732,7 +733,7 @@ class MPCProblem:
         turn rate, so the Gauss-Newton steps see no way round, and the roll-out of the
         feed-forward law drives its hand point straight back at the obstacle. Such a
         follower (every ``v`` of the last command and of the first interval of eq. 13's
-        plan within :attr:`ESCAPE_STOPPED` of the lowest, and facing an obstacle, its
+        plan within :attr:`ESCAPE_STOPPED` of the range from 0, and facing an obstacle, its
         centre within 60 degrees of the heading, within one interval at ``v_max`` of the
         obstacle's clearance: its radius plus ``safety_radius / 2`` plus the margin) is
         offered, besides the roll-out, the plans that turn on the spot at
@@ -742,6 +743,11 @@ class MPCProblem:
         (``warm_start: best``, ``start_factor``), and the solver starts from it (the
         step's diagnostics then name its first guess ``escape``). Built for problems with
         obstacle slots and :attr:`MPCSettings.escape`.
+
+        A problem of several followers (the paper's joint model) spins them all together,
+        when all are stopped and one of them faces an obstacle; teams plan one robot each.
+        The candidates' merits are evaluated at every step (a branch is not skipped), six
+        evaluations of the cost besides the solver's.
 
         Returns:
             The alternative first guess, its merit, and 1 where it is an escape start.
@@ -763,10 +769,14 @@ class MPCProblem:
                 best = ca.if_else(better, cand, best)
                 m_best = ca.if_else(better, m_c, m_best)
         # Stopped, and planning to stay for the next interval: every v of the last command
-        # and of the first interval of eq. 13's plan at the lowest speed.
-        slow = lo[0] + self.ESCAPE_STOPPED * (hi[0] - lo[0])
+        # and of the first interval of eq. 13's plan at (within a share of the range of)
+        # the speed of the spin, 0 or the nearest limit.
+        slow = self.ESCAPE_STOPPED * (hi[0] - lo[0])
         planned = guess[: 2 * nf]
-        stopped = ca.logic_and(ca.mmax(u_last[0::2]) <= slow, ca.mmax(planned[0::2]) <= slow)
+        stopped = ca.logic_and(
+            ca.mmax(ca.fabs(u_last[0::2] - v_spin)) <= slow,
+            ca.mmax(ca.fabs(planned[0::2] - v_spin)) <= slow,
+        )
         # ... and near an obstacle: within one interval's travel of its clearance.
         av = self.avoidance
         assert av is not None

@@ -89,8 +89,10 @@ class SolveResult:
     history: list[float] = field(default_factory=list)
 
 
-#: What :meth:`GaussNewtonSQP.solve_step` returns: whether the roll-out was chosen, the first
-#: guess, the result, the outputs of ``finish_fn`` on it, and the bound.
+#: What :meth:`GaussNewtonSQP.solve_step` returns: which first guess was taken (an index into
+#: :data:`~formation_mpc.mpc.controller.FIRST_GUESSES`: eq. 13's plan, the roll-out, an
+#: escape start), the first guess, the result, the outputs of ``finish_fn`` on it, and the
+#: bound.
 StepResult = tuple[int, NDArray[np.float64], SolveResult, list[NDArray[np.float64]], Bound]
 
 
