@@ -119,3 +119,40 @@ def test_the_side_term_acts_only_where_the_slots_merge(gap, distances, gate):
     refs = ca.DM([0.0, 0.0, 0.3, 0.0, gap, -0.2])  # a's and b's poses; headings do not count
     value = float(model.side_gate(refs, ca.DM(distances)))
     assert value == pytest.approx(gate, abs=1e-12)
+
+
+def _steady_track(c, t):
+    """The pair 0.8 m apart, driving at 0.2 m/s: both slots exist, 0.3 m behind and ahead."""
+    ts = c.preview_times(t)
+    a = np.column_stack([SPEED * ts, 0 * ts + 0.4, 0 * ts])
+    b = np.column_stack([SPEED * ts, 0 * ts - 0.4, 0 * ts])
+    inputs = np.tile([SPEED, 0.0, SPEED, 0.0], (len(ts), 1))
+    return LeaderTrack(times=ts, poses=np.hstack([a, b]), inputs=inputs)
+
+
+@pytest.mark.parametrize("qp", ["dense", "structured"])
+def test_a_follower_put_on_the_mirror_image_of_its_slot_returns_to_its_side(qp):
+    # The two distances hold a follower at either slot. One that starts behind the pair
+    # and is then put 0.3 m ahead of it (exactly at the mirror image: no distance error)
+    # comes back behind, to its slot; one that starts ahead stays ahead.
+    def run(start_ahead, moved_at):
+        c = FormationMPC(
+            DistanceDistanceModel(ROBOT.d, (0.5, 0.5)), ROBOT, MPCSettings(qp=qp), compile=False
+        )
+        x0 = 0.2 if start_ahead else -0.4  # centres with the hand point 0.3 m off the pair
+        pose = np.array([[x0, 0.0, 0.0]])
+        ahead = []
+        for k in range(150):
+            t = 0.2 * k
+            if k == moved_at:
+                pose = np.array([[SPEED * t + 0.2, 0.0, 0.0]])  # the mirror image
+            u, _ = c.step_with_track(pose, _steady_track(c, t))
+            pose = arc_step(pose, u, 0.2)
+            ahead.append(pose[0, 0] + ROBOT.d * np.cos(pose[0, 2]) - SPEED * (t + 0.2))
+        return np.array(ahead)
+
+    moved = run(start_ahead=False, moved_at=10)
+    assert moved[10] > 0.25  # it was put ahead
+    assert moved[-1] == pytest.approx(-0.3, abs=1e-3)  # back at its slot behind, to 1 mm
+    stays = run(start_ahead=True, moved_at=-1)
+    assert stays[-1] == pytest.approx(0.3, abs=1e-3)

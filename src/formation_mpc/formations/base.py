@@ -127,8 +127,8 @@ class FormationModel(ABC):
     #: Which formation states are angles (rad); the others are distances (m).
     angle_states: tuple[bool, ...] = ()
     #: A model whose pattern holds two mirror-image slots (a two-distance link) keeps its
-    #: follower this far (m) on the side of the reference line it is on at the start of
-    #: each horizon (see :meth:`side_offset`); 0: no such term.
+    #: follower this far (m) on the side of the reference line it started on (see
+    #: :meth:`side_offset`, ``MPCProblem.side_held``); 0: no such term.
     side_margin: float = 0.0
     #: The weight of that term (per m^2 s).
     side_weight: float = 0.0

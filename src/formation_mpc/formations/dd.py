@@ -22,7 +22,8 @@ singular and the distances no longer say on which side the follower belongs. Lef
 distances alone, the follower then sits on the line and its speed goes bang-bang as each
 plan tips it to one side or the other (measured: ``v`` between 0 and 0.55 m/s from step to
 step, the hand point crossing the line four times in 1 s). So the problem keeps it
-:attr:`~DistanceDistanceModel.side_margin` on the side it is on at the start of each horizon,
+:attr:`~DistanceDistanceModel.side_margin` on the side it started on (the controller's first
+step records it; see :meth:`~formation_mpc.mpc.problem.MPCProblem.side_held`),
 with a soft penalty like the avoidance terms' (weight
 :attr:`~DistanceDistanceModel.side_weight`), only where the slots are about to merge or
 have (:meth:`~DistanceDistanceModel.side_gate`: the refs within
@@ -34,7 +35,9 @@ the slots are well apart, so a follower that obstacles or neighbours push toward
 of a slot that exists is left to the distances (gated so: ungated, the term fought the
 avoidance terms in ``team-stress-12``'s squeezes and doubled its chatter). A slot nearer
 the line than the margin is held at the margin; the feasibility check warns of one
-(``near_line``).
+(``near_line``). A follower pushed further than the margin onto the other side (the mirror
+image of its slot, which the distances cannot tell from it) gets the term ungated, which
+brings it back across the line (:meth:`~formation_mpc.mpc.problem.MPCProblem.side_wrong`).
 """
 
 from __future__ import annotations

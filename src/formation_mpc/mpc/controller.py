@@ -294,6 +294,7 @@ class FormationMPC:
         """Forget the warm start: the next guess is zero input (the paper's first guess)."""
         self._guess = np.zeros(self.problem.n_u)
         self._has_previous = False
+        self._side_start = 0.0
         #: The plan applied at the last step, ``(N, nf, 2)`` (zeros before the first step).
         self.last_plan = np.zeros((self.problem.N, self.model.n_followers, 2))
         #: That plan shifted by one interval, the last filled with the feed-forward law
@@ -409,7 +410,7 @@ class FormationMPC:
         obstacles: NDArray[np.float64] | None,
     ) -> NDArray[np.float64]:
         """The problem's parameters at this step (see :meth:`step_with_track`)."""
-        return self.problem.pack(
+        p = self.problem.pack(
             poses,
             track.poses,
             track.inputs,
@@ -417,7 +418,13 @@ class FormationMPC:
             neighbors=neighbors,
             obstacles=obstacles,
             last_command=self.last_plan[0],
+            side_start=self._side_start,
         )
+        if self._side_start == 0.0 and self.problem.has_side and np.all(np.isfinite(p)):
+            # The side of its refs' line the follower starts on, held from now on (see
+            # MPCProblem.side_held): the pattern's, for a team started in its slots.
+            self._side_start = float(self.problem.numeric("side_fn")(p)[0][0])
+        return p
 
     def _conclude(
         self,

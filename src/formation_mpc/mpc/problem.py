@@ -417,7 +417,10 @@ class MPCProblem:
         nr, nq = model.n_refs, 2 * self.N + 1
         self.n_nb = avoidance.n_neighbors if avoidance else 0
         self.n_ob = avoidance.n_obstacles if avoidance else 0
-        self.n_p = 3 * nf + 5 * nr * nq + nz + 2 * self.n_nb * nq + 3 * self.n_ob + nu
+        self.has_side = model.side_margin > 0
+        self.n_p = (
+            3 * nf + 5 * nr * nq + nz + 2 * self.n_nb * nq + 3 * self.n_ob + nu + int(self.has_side)
+        )
         self.qp_form = settings.qp_form(model.nu)
         self._linearize_fn: ca.Function | None = None
         self._build()
@@ -469,6 +472,7 @@ class MPCProblem:
         neighbors: ArrayLike | None = None,
         obstacles: ArrayLike | None = None,
         last_command: ArrayLike | None = None,
+        side_start: float = 0.0,
     ) -> NDArray[np.float64]:
         """Build the parameter vector.
 
@@ -485,6 +489,9 @@ class MPCProblem:
             obstacles: With avoidance: ``(m, 3)`` rows ``x, y, radius`` (m), ``m <= n_obstacles``.
             last_command: The command applied over the last step, ``(n_followers, 2)``
                 (for ``rate_weight``; default zero).
+            side_start: For a model with a side-keeping term: the side of its refs' line
+                the follower started on (+1 left, -1 right; see :meth:`side_held`), or 0
+                (default: the side it is on now).
         """
         des = self.model.desired if desired is None else np.asarray(desired, dtype=float)
         nr, nq = self.model.n_refs, 2 * self.N + 1
@@ -523,6 +530,8 @@ class MPCProblem:
             parts.append(ob.reshape(-1))
         last = np.zeros(self.model.nu) if last_command is None else last_command
         parts.append(np.asarray(last, dtype=float).reshape(self.model.nu))
+        if self.has_side:
+            parts.append(np.array([float(side_start)]))
         return np.concatenate(parts)
 
     # ---------------------------------------------------------------- build
@@ -551,7 +560,9 @@ class MPCProblem:
         off += 2 * self.n_nb * nq
         obst = p[off : off + 3 * self.n_ob]
         off += 3 * self.n_ob
+        side_start = p[off + nu] if self.has_side else None
         return {
+            "side_start": side_start,
             "poses0": p[: 3 * nf],
             "leader_q": leader_q,
             "leader_uq": leader_uq,
@@ -593,7 +604,10 @@ class MPCProblem:
         residuals.append(np.sqrt(simpson[0]) * sqrtP * z0)
         # The side of the reference line the follower is on now, which the plan keeps (a
         # model with mirror-image slots; see FormationModel.side_margin).
-        side = self.side_held(leader_q[0], poses) if m.side_margin > 0 else None
+        side = wrong = None
+        if m.side_margin > 0:
+            side = self.side_held(leader_q[0], poses, parts["side_start"])
+            wrong = self.side_wrong(leader_q[0], poses, parts["side_start"])
         for n in range(N):
             un = u[n * nu : (n + 1) * nu]
             mids, ends = [], []
@@ -617,7 +631,9 @@ class MPCProblem:
                     )
             if side is not None:
                 for k, pk in ((2 * n + 1, mid), (2 * n + 2, poses)):
-                    avoid.append(self.side_residual(side, leader_q[k], pk, desired, simpson[k]))
+                    avoid.append(
+                        self.side_residual(side, leader_q[k], pk, desired, simpson[k], wrong)
+                    )
             node_poses.append(poses)
             node_z.append(z_end)
         residuals.append(sqrtS * node_z[-1])
@@ -714,6 +730,12 @@ class MPCProblem:
             [guess_sym, p, gains, rho],
             [alt, merit(J_guess, h_guess), m_alt, J_guess, h_guess, escaped],
         )
+        #: ``p -> side``: the side of its refs' line the follower is on now (models with a
+        #: side-keeping term; ``None`` otherwise), which a controller keeps as its start.
+        self.side_fn: ca.Function | None = None
+        if self.has_side:
+            now = self.side_held(leader_q[0], parts["poses0"])
+            self.side_fn = ca.Function("fmpc_side", [p], [now])
         self._build_finish(u, p, gains, pred, (J, h, tail, tail_ff, sing), N, nf, nu)
         self.nlp = {"x": u, "p": p, "f": J, "g": h}
 
@@ -846,25 +868,49 @@ class MPCProblem:
             ],
         )
 
-    def side_held(self, leader: Any, poses: Any) -> Any:
+    def side_held(self, leader: Any, poses: Any, start: Any = None) -> Any:
         """The side of the reference line the follower keeps: +1 (left, or on it) or -1.
 
-        From its offset at the start of the horizon (:meth:`FormationModel.side_offset`); a
-        follower exactly on the line (or refs at one point) keeps the left, so that the
-        term always has a side to hold.
+        The side it started on (``start``, the parameter :meth:`pack` takes as
+        ``side_start``: the pattern's side, for a team started in its slots), or where that
+        is 0 (or not given) the side it is on at the start of the horizon
+        (:meth:`FormationModel.side_offset`); a follower exactly on the line (or refs at
+        one point) keeps the left, so that the term always has a side to hold.
         """
         offset = self.model.side_offset(leader, poses)
         assert offset is not None
-        return ca.if_else(offset >= 0, 1.0, -1.0)
+        now = ca.if_else(offset >= 0, 1.0, -1.0)
+        if start is None:
+            return now
+        return ca.if_else(start > 0, 1.0, ca.if_else(start < 0, -1.0, now))
 
-    def side_residual(self, side: Any, leader: Any, poses: Any, desired: Any, weight: Any) -> Any:
-        """``sqrt(side_weight w) gate max(0, side_margin - side offset)`` at one instant."""
+    def side_wrong(self, leader: Any, poses: Any, start: Any) -> Any:
+        """1 where the follower is on the other side of its refs' line than it started on.
+
+        There the two distances hold it at the mirror image of its slot, which they cannot
+        tell from its slot, so the side-keeping term acts ungated and brings it back.
+        """
+        offset = self.model.side_offset(leader, poses)
+        assert offset is not None
+        return ca.logic_or(
+            ca.logic_and(start > 0, offset < -self.model.side_margin),
+            ca.logic_and(start < 0, offset > self.model.side_margin),
+        )
+
+    def side_residual(
+        self, side: Any, leader: Any, poses: Any, desired: Any, weight: Any, wrong: Any = 0
+    ) -> Any:
+        """``sqrt(side_weight w) gate max(0, side_margin - side offset)`` at one instant.
+
+        ``gate`` is the model's :meth:`~FormationModel.side_gate`, or 1 where ``wrong``
+        (see :meth:`side_wrong`).
+        """
         m = self.model
         offset = m.side_offset(leader, poses)
         gate = m.side_gate(leader, desired)
         assert offset is not None and gate is not None
         gap = ca.fmax(0.0, m.side_margin - side * offset)
-        return ca.sqrt(m.side_weight * weight) * gate * gap
+        return ca.sqrt(m.side_weight * weight) * ca.fmax(gate, wrong) * gap
 
     def _avoidance_residuals(
         self, poses: ca.SX, neighbors: ca.SX, obstacles: ca.SX, weight: float

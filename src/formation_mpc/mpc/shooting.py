@@ -150,7 +150,7 @@ class ShootingQP:
     def _stage_params(self) -> int:
         """Length of one interval's parameter column ``q``."""
         prob = self.problem
-        side = 1 if prob.model.side_margin > 0 else 0
+        side = 2 if prob.model.side_margin > 0 else 0  # the side held, and whether wrong
         return 6 * self.nr + self.nz + 2 + 4 * prob.n_nb + 3 * prob.n_ob + side
 
     def _build_stage(self) -> None:
@@ -168,7 +168,8 @@ class ShootingQP:
         nb_mid = q[off : off + 2 * prob.n_nb]
         nb_end = q[off + 2 * prob.n_nb : off + 4 * prob.n_nb]
         obst = q[off + 4 * prob.n_nb : off + 4 * prob.n_nb + 3 * prob.n_ob]
-        side = q[-1] if m.side_margin > 0 else None  # the side held (see MPCProblem)
+        # The side held and whether the follower is on the other one (see MPCProblem).
+        side, wrong = (q[-2], q[-1]) if m.side_margin > 0 else (None, None)
         poses = x[: self.n_pose]
         mids, ends = [], []
         for f in range(nf):
@@ -186,7 +187,7 @@ class ShootingQP:
             r.append(self._avoid(end, nb_end, obst, w_end))
         if side is not None:
             for lead, pk, w in ((lead_mid, mid, w_mid), (lead_end, end, w_end)):
-                r.append(prob.side_residual(side, lead, pk, desired, w))
+                r.append(prob.side_residual(side, lead, pk, desired, w, wrong))
         x_next = end
         if self.has_rate:
             x_next = ca.vertcat(end, u)
@@ -275,7 +276,8 @@ class ShootingQP:
             "desired": desired,
             "nb": nb,
             "obst": obst,
-            "u_last": p[off : off + self.nu],
+            "u_last": p[off : off + prob.model.nu],
+            "side_start": p[off + prob.model.nu] if prob.has_side else ca.MX(0, 1),
         }
 
     def _build_data(self) -> None:
@@ -298,8 +300,10 @@ class ShootingQP:
             ca.repmat(parts["obst"], 1, N),
         )
         if prob.model.side_margin > 0:
-            side = prob.side_held(parts["lead"][:, 0], parts["poses0"])
-            Q = ca.vertcat(Q, ca.repmat(side, 1, N))
+            start = parts["side_start"]
+            side = prob.side_held(parts["lead"][:, 0], parts["poses0"], start)
+            wrong = prob.side_wrong(parts["lead"][:, 0], parts["poses0"], start)
+            Q = ca.vertcat(Q, ca.repmat(side, 1, N), ca.repmat(wrong, 1, N))
         x0 = ca.vertcat(parts["poses0"], parts["u_last"]) if self.has_rate else parts["poses0"]
         U = ca.reshape(u, nu, N)
         # The prediction of the current plan: one interval at a time (mapaccum), so that

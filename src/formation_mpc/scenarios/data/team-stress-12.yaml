@@ -16,10 +16,11 @@
 # link has settled by 67 s.
 #
 # It turns the escape starts of teams with obstacles off (escape: false): with them, robots
-# stopped facing obstacles in the squeezes after 50 s turn away, and an l-l back robot ends
-# up on the wrong side of its two refs (the mirror image of its slot, which the two distances
-# cannot tell apart), held there by the robot ahead of it: 0.27 m off at the end, not
-# settled. An l-l link does not bring a follower back across its refs' line.
+# stopped facing obstacles in the squeezes after 50 s turn away, and an l-l back robot is
+# pushed onto the wrong side of its two refs (the mirror image of its slot, which the two
+# distances cannot tell apart). Its link brings it back across their line (it holds the side
+# it started on), and the team settles by 66.8 s, but the crossing makes it chatter 3.3
+# steps a minute.
 name: team-stress-12
 description: "12-robot diamond chain (l-psi and l-l links) behind a sinusoid leader through nine obstacles; safety radius 0.3 m"
 model: team
