@@ -37,7 +37,7 @@ avoidance terms in ``team-stress-12``'s squeezes and doubled its chatter). A slo
 the line than the margin is held at the margin; the feasibility check warns of one
 (``near_line``). A follower pushed further than the margin onto the other side (the mirror
 image of its slot, which the distances cannot tell from it) gets the term ungated, which
-brings it back across the line (:meth:`~formation_mpc.mpc.problem.MPCProblem.side_wrong`).
+brings it back across the line (:meth:`~formation_mpc.mpc.problem.MPCProblem.side_held`).
 """
 
 from __future__ import annotations

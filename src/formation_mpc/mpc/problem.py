@@ -602,12 +602,11 @@ class MPCProblem:
         node_z = [z0]
         first_interval: list[ca.SX] = []  # z at the start, middle and end of the first interval
         residuals.append(np.sqrt(simpson[0]) * sqrtP * z0)
-        # The side of the reference line the follower is on now, which the plan keeps (a
-        # model with mirror-image slots; see FormationModel.side_margin).
+        # The side of the reference line the follower started on, which the plan keeps (a
+        # model with mirror-image slots; see FormationModel.side_margin and side_held).
         side = wrong = None
-        if m.side_margin > 0:
-            side = self.side_held(leader_q[0], poses, parts["side_start"])
-            wrong = self.side_wrong(leader_q[0], poses, parts["side_start"])
+        if self.has_side:
+            side, wrong = self.side_held(leader_q[0], poses, parts["side_start"])
         for n in range(N):
             un = u[n * nu : (n + 1) * nu]
             mids, ends = [], []
@@ -734,7 +733,7 @@ class MPCProblem:
         #: side-keeping term; ``None`` otherwise), which a controller keeps as its start.
         self.side_fn: ca.Function | None = None
         if self.has_side:
-            now = self.side_held(leader_q[0], parts["poses0"])
+            now, _ = self.side_held(leader_q[0], parts["poses0"], ca.SX(0))
             self.side_fn = ca.Function("fmpc_side", [p], [now])
         self._build_finish(u, p, gains, pred, (J, h, tail, tail_ff, sing), N, nf, nu)
         self.nlp = {"x": u, "p": p, "f": J, "g": h}
@@ -868,34 +867,29 @@ class MPCProblem:
             ],
         )
 
-    def side_held(self, leader: Any, poses: Any, start: Any = None) -> Any:
-        """The side of the reference line the follower keeps: +1 (left, or on it) or -1.
+    def side_held(self, leader: Any, poses: Any, start: Any) -> tuple[Any, Any]:
+        """The side of the reference line the follower keeps, and whether it is on the other.
 
-        The side it started on (``start``, the parameter :meth:`pack` takes as
-        ``side_start``: the pattern's side, for a team started in its slots), or where that
-        is 0 (or not given) the side it is on at the start of the horizon
+        The side (+1 left, -1 right) is the one it started on (``start``, the parameter
+        :meth:`pack` takes as ``side_start``: the pattern's side, for a team started in its
+        slots), or where that is 0 the side it is on at the start of the horizon
         (:meth:`FormationModel.side_offset`); a follower exactly on the line (or refs at
         one point) keeps the left, so that the term always has a side to hold.
+
+        The second value is 1 where the follower is more than the margin onto the other
+        side than it started on: there the two distances hold it at the mirror image of its
+        slot, which they cannot tell from its slot, so the side-keeping term acts ungated
+        and brings it back (:meth:`side_residual`).
         """
         offset = self.model.side_offset(leader, poses)
         assert offset is not None
+        margin = self.model.side_margin
         now = ca.if_else(offset >= 0, 1.0, -1.0)
-        if start is None:
-            return now
-        return ca.if_else(start > 0, 1.0, ca.if_else(start < 0, -1.0, now))
-
-    def side_wrong(self, leader: Any, poses: Any, start: Any) -> Any:
-        """1 where the follower is on the other side of its refs' line than it started on.
-
-        There the two distances hold it at the mirror image of its slot, which they cannot
-        tell from its slot, so the side-keeping term acts ungated and brings it back.
-        """
-        offset = self.model.side_offset(leader, poses)
-        assert offset is not None
-        return ca.logic_or(
-            ca.logic_and(start > 0, offset < -self.model.side_margin),
-            ca.logic_and(start < 0, offset > self.model.side_margin),
+        side = ca.if_else(start > 0, 1.0, ca.if_else(start < 0, -1.0, now))
+        wrong = ca.logic_or(
+            ca.logic_and(start > 0, offset < -margin), ca.logic_and(start < 0, offset > margin)
         )
+        return side, wrong
 
     def side_residual(
         self, side: Any, leader: Any, poses: Any, desired: Any, weight: Any, wrong: Any = 0
@@ -903,7 +897,7 @@ class MPCProblem:
         """``sqrt(side_weight w) gate max(0, side_margin - side offset)`` at one instant.
 
         ``gate`` is the model's :meth:`~FormationModel.side_gate`, or 1 where ``wrong``
-        (see :meth:`side_wrong`).
+        (see :meth:`side_held`).
         """
         m = self.model
         offset = m.side_offset(leader, poses)

@@ -150,7 +150,7 @@ class ShootingQP:
     def _stage_params(self) -> int:
         """Length of one interval's parameter column ``q``."""
         prob = self.problem
-        side = 2 if prob.model.side_margin > 0 else 0  # the side held, and whether wrong
+        side = 2 if prob.has_side else 0  # the side held, and whether on the other one
         return 6 * self.nr + self.nz + 2 + 4 * prob.n_nb + 3 * prob.n_ob + side
 
     def _build_stage(self) -> None:
@@ -169,7 +169,7 @@ class ShootingQP:
         nb_end = q[off + 2 * prob.n_nb : off + 4 * prob.n_nb]
         obst = q[off + 4 * prob.n_nb : off + 4 * prob.n_nb + 3 * prob.n_ob]
         # The side held and whether the follower is on the other one (see MPCProblem).
-        side, wrong = (q[-2], q[-1]) if m.side_margin > 0 else (None, None)
+        side, wrong = (q[-2], q[-1]) if prob.has_side else (None, None)
         poses = x[: self.n_pose]
         mids, ends = [], []
         for f in range(nf):
@@ -299,10 +299,8 @@ class ShootingQP:
             parts["nb"][:, 2::2],
             ca.repmat(parts["obst"], 1, N),
         )
-        if prob.model.side_margin > 0:
-            start = parts["side_start"]
-            side = prob.side_held(parts["lead"][:, 0], parts["poses0"], start)
-            wrong = prob.side_wrong(parts["lead"][:, 0], parts["poses0"], start)
+        if prob.has_side:
+            side, wrong = prob.side_held(parts["lead"][:, 0], parts["poses0"], parts["side_start"])
             Q = ca.vertcat(Q, ca.repmat(side, 1, N), ca.repmat(wrong, 1, N))
         x0 = ca.vertcat(parts["poses0"], parts["u_last"]) if self.has_rate else parts["poses0"]
         U = ca.reshape(u, nu, N)
