@@ -432,7 +432,10 @@ def _draw(
 
 
 def summary_line(metrics: dict[str, Any]) -> str:
-    """One short line for a run: status, settling, final errors, the median solve.
+    """One short line for a run: status, settling, final errors, the median solve, chatter.
+
+    Where the feasibility check warned, it says whether the formation came back after each
+    warned span in time (a late one is among the warnings).
 
     Up to four followers are named one by one; a larger team is summarised by counts and
     its worst followers (the detail is in ``metrics.json``).
@@ -450,10 +453,36 @@ def summary_line(metrics: dict[str, Any]) -> str:
         parts.append(_team_summary(followers))
     if "solve_ms" in metrics:
         parts.append(f"solve {metrics['solve_ms']['median']:.2f} ms median")
+    if (chatter := _chatter_part(metrics)) is not None:
+        parts.append(chatter)
+    if (recovered := _recovery_part(metrics.get("recovery"))) is not None:
+        parts.append(recovered)
     if certified := certificate_line(metrics.get("certificate")):
         parts.append(certified)
     parts += [f"WARNING {w['message']}" for w in metrics.get("warnings", ())]
     return "; ".join(parts)
+
+
+def _chatter_part(metrics: dict[str, Any]) -> str | None:
+    """``chatter 3.0 steps/min (f4)``: the worst robot's measure, ``chatter 0`` when none."""
+    per_robot: dict[str, float] = metrics.get("chatter") or {}
+    if not per_robot:
+        return None
+    worst = max(per_robot, key=lambda n: per_robot[n])
+    if per_robot[worst] <= 0:
+        return "chatter 0"
+    return f"chatter {per_robot[worst]:.1f} steps/min ({worst})"
+
+
+def _recovery_part(summary: dict[str, Any] | None) -> str | None:
+    """``back within 15 s of 2 warned span(s) (worst 6.9 s)``, when every judged span is."""
+    if not summary or summary.get("recovered") is not True:
+        return None  # a late recovery is one of the warnings
+    judged = [x for x in summary["spans"] if x["recovered"] is not None]
+    return (
+        f"back within {summary['within_s']:g} s of {len(judged)} warned span(s) "
+        f"(worst {summary['worst_after']:.1f} s)"
+    )
 
 
 def _team_summary(followers: dict[str, Any]) -> str:

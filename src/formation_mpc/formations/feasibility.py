@@ -60,7 +60,7 @@ from formation_mpc.formations.graph import LEADER, FormationGraph, Link
 from formation_mpc.formations.patterns import LL_SINGULARITY, choose_side, circle_points
 from formation_mpc.leaders.base import Leader
 
-__all__ = ["SAMPLE_STEP", "FeasibilityWarning", "check_feasibility"]
+__all__ = ["SAMPLE_STEP", "FeasibilityWarning", "check_feasibility", "warned_spans"]
 
 #: Default time between samples of the leader's path (s).
 SAMPLE_STEP = 0.05
@@ -84,6 +84,9 @@ class FeasibilityWarning:
             line through its refs than the link keeps its follower from it).
         value: The required value at that time (m/s or rad/s; for ``"placement"`` how far the
             circles miss, m; for ``"near_line"`` the slot's distance from the line, m).
+        spans: Every interval ``(start, end)`` (s, sample times) in which this robot breaks
+            this limit, the first one starting at ``time``: where a run is to recover
+            (:func:`warned_spans`).
     """
 
     time: float
@@ -91,6 +94,7 @@ class FeasibilityWarning:
     message: str
     kind: str = ""
     value: float = math.nan
+    spans: tuple[tuple[float, float], ...] = ()
 
     def __str__(self) -> str:
         return self.message
@@ -118,6 +122,28 @@ def _first(mask: NDArray[np.bool_]) -> int | None:
     return int(hits[0]) if hits.size else None
 
 
+def _spans(mask: NDArray[np.bool_], t: NDArray[np.float64]) -> tuple[tuple[float, float], ...]:
+    """The runs of ``mask``, each as the sample times of its first and last sample."""
+    edges = np.diff(np.concatenate([[0], mask.astype(np.int8), [0]]))
+    starts, ends = np.flatnonzero(edges == 1), np.flatnonzero(edges == -1) - 1
+    return tuple((float(t[a]), float(t[b])) for a, b in zip(starts, ends, strict=True))
+
+
+def warned_spans(warnings: list[FeasibilityWarning], gap: float = 0.0) -> list[tuple[float, float]]:
+    """The intervals (s) in which any robot breaks any limit, merged, in order of time.
+
+    Intervals less than ``gap`` seconds apart (and overlapping ones) are merged into one.
+    """
+    spans = sorted(s for w in warnings for s in w.spans)
+    merged: list[tuple[float, float]] = []
+    for a, b in spans:
+        if merged and a - merged[-1][1] <= gap:
+            merged[-1] = (merged[-1][0], max(merged[-1][1], b))
+        else:
+            merged.append((a, b))
+    return merged
+
+
 def _hand(
     lk: Link,
     centre: dict[str, NDArray[np.float64]],
@@ -131,7 +157,8 @@ def _hand(
     a, b = lk.refs
     left, right, sine, gap = circle_points(centre[a], centre[b], *lk.desired)
     hand = left if choose_side(left[0], right[0], 0.0) > 0 else right
-    bad = _first((gap > 1e-9) | (sine < LL_SINGULARITY))
+    bad_mask = (gap > 1e-9) | (sine < LL_SINGULARITY)
+    bad = _first(bad_mask)
     if bad is None:
         return hand, _near_line(lk, centre[a], centre[b], hand)
     miss = float(gap[bad])
@@ -148,6 +175,7 @@ def _hand(
             f"{lk.follower} cannot hold its l-l link: {what} at {_t(t[bad])}",
             "placement",
             miss,
+            _spans(bad_mask, t),
         )
 
     return hand, problem
@@ -165,7 +193,8 @@ def _near_line(
     ab = b - a
     norm = np.maximum(np.hypot(ab[:, 0], ab[:, 1]), 1e-12)
     off = np.abs(ab[:, 0] * (hand[:, 1] - a[:, 1]) - ab[:, 1] * (hand[:, 0] - a[:, 0])) / norm
-    near = _first(off < margin)
+    near_mask = off < margin
+    near = _first(near_mask)
     if near is None:
         return None
     ra, rb = lk.refs
@@ -180,6 +209,7 @@ def _near_line(
             "much off it there",
             "near_line",
             float(off[near]),
+            _spans(near_mask, t),
         )
 
     return problem
@@ -390,7 +420,8 @@ def check_feasibility(
             w = np.where(skip, 0.0, w_rigid)
         speed = np.abs(v)
 
-        k = _first(speed > robot.v_max * (1 + _SLACK))
+        over = speed > robot.v_max * (1 + _SLACK)
+        k = _first(over)
         if k is not None:
             need, limit = _beyond(float(speed[k]), robot.v_max)
             warnings.append(
@@ -400,10 +431,12 @@ def check_feasibility(
                     f"{name} would need v = {need} m/s > v_max = {limit} m/s at {_t(t[k])}",
                     "v_max",
                     float(speed[k]),
+                    _spans(over, t),
                 )
             )
         if robot.v_min > 0:
-            k = _first(~backwards & (v < robot.v_min * (1 - _SLACK)))
+            under = ~backwards & (v < robot.v_min * (1 - _SLACK))
+            k = _first(under)
             if k is not None:
                 need, limit = _beyond(float(v[k]), robot.v_min)
                 warnings.append(
@@ -413,6 +446,7 @@ def check_feasibility(
                         f"{name} would need v = {need} m/s < v_min = {limit} m/s at {_t(t[k])}",
                         "v_min",
                         float(v[k]),
+                        _spans(under, t),
                     )
                 )
         k = _first(backwards)
@@ -428,9 +462,11 @@ def check_feasibility(
                     f"heading; v = {v[k]:.3g} m/s) at {_t(t[k])}",
                     "backwards",
                     float(v[k]),
+                    _spans(backwards, t),
                 )
             )
-        k = _first(np.abs(w) > robot.w_max * (1 + _SLACK))
+        fast = np.abs(w) > robot.w_max * (1 + _SLACK)
+        k = _first(fast)
         if k is not None:
             need, limit = _beyond(abs(float(w[k])), robot.w_max)
             warnings.append(
@@ -440,6 +476,7 @@ def check_feasibility(
                     f"{name} would need |w| = {need} rad/s > w_max = {limit} rad/s at {_t(t[k])}",
                     "w_max",
                     float(w[k]),
+                    _spans(fast, t),
                 )
             )
     return [w for name in graph.names for w in sorted(found[name], key=lambda w: w.time)]

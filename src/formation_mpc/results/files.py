@@ -180,6 +180,7 @@ def run_metadata(result: SimResult) -> dict[str, Any]:
         "links": result.links,
         "obstacles": result.obstacles,
         "safety_radius": result.safety_radius,
+        "warned_spans": result.warned_spans,
     }
 
 
@@ -487,4 +488,5 @@ def _result_from(
         links=list(run.get("links", [])),
         obstacles=[list(o) for o in run.get("obstacles", [])],
         safety_radius=run.get("safety_radius"),
+        warned_spans=[[float(a), float(b)] for a, b in run.get("warned_spans", [])],
     )

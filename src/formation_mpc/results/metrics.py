@@ -14,9 +14,16 @@ from formation_mpc.results.certificate import certificate_summary
 from formation_mpc.results.chatter import chatter_metrics
 from formation_mpc.results.criteria import SETTLE_HOLD, THRESHOLDS
 from formation_mpc.results.record import SimResult
+from formation_mpc.results.recovery import recovery, recovery_summary
 from formation_mpc.results.warnings import run_warnings
 
-__all__ = ["FOLLOWER_STATES", "closed_loop_cost", "compute_metrics", "settling_time"]
+__all__ = [
+    "FOLLOWER_STATES",
+    "closed_loop_cost",
+    "compute_metrics",
+    "run_recovery",
+    "settling_time",
+]
 
 #: Which formation states belong to which follower, per model.
 FOLLOWER_STATES: Mapping[str, tuple[tuple[int, ...], ...]] = MappingProxyType(
@@ -55,7 +62,9 @@ def compute_metrics(result: SimResult) -> dict[str, Any]:
 
     ``certificate`` is the stability theorem's check of the run
     (:func:`~formation_mpc.results.certificate.certificate_summary`; ``None`` when the
-    controller wrote none).
+    controller wrote none). ``recovery`` says how soon the formation is back after each
+    span where the feasibility check warns (:func:`run_recovery`; ``None`` when it warns of
+    none).
 
     Raises:
         ConfigurationError: If the run has neither ``state_followers`` nor a paper model,
@@ -78,9 +87,21 @@ def compute_metrics(result: SimResult) -> dict[str, Any]:
         out["followers"][result.follower_names[f]] = _follower_entry(result, f, idx)
     out.update(_solver_statistics(result.diagnostics))
     out.update(chatter_metrics(result))
+    out["recovery"] = run_recovery(result)
     out["warnings"] = run_warnings(result)
     out["certificate"] = certificate_summary(result)
     return out
+
+
+def run_recovery(result: SimResult) -> dict[str, Any] | None:
+    """The run's recovery after its warned spans, over every formation state.
+
+    ``None`` when the run has no warned spans (:attr:`SimResult.warned_spans`).
+    """
+    if not result.warned_spans or len(result.times) == 0:
+        return None
+    thr = _thresholds(result.angle_states, tuple(range(len(result.state_names))))
+    return recovery_summary(recovery(result.times, result.errors, thr, result.warned_spans))
 
 
 def _follower_states(result: SimResult) -> tuple[tuple[int, ...], ...]:

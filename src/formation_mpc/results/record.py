@@ -54,6 +54,12 @@ class SimResult:
         state_followers: For each formation state, the index of the follower it belongs to
             (empty: the paper's models, where ``l-psi`` has one follower and ``l-l`` gives
             ``l_ij, psi_ij`` to ``j`` and ``l_ik, l_jk`` to ``k``).
+        links: The team's links (for figures); empty for the paper's models.
+        obstacles: Circles ``[x, y, radius]`` of the scenario.
+        safety_radius: The team's safety radius, if any.
+        warned_spans: The intervals ``[start, end]`` (s) in which the feasibility check
+            finds a slot the robots cannot hold (what the run must recover from, see
+            :mod:`formation_mpc.results.recovery`); empty when it finds none.
     """
 
     name: str
@@ -79,6 +85,7 @@ class SimResult:
     links: list[dict[str, Any]] = field(default_factory=list)
     obstacles: list[list[float]] = field(default_factory=list)
     safety_radius: float | None = None
+    warned_spans: list[list[float]] = field(default_factory=list)
 
     @property
     def errors(self) -> NDArray[np.float64]:

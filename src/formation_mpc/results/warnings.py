@@ -26,6 +26,10 @@ The thresholds and why they are where they are:
   most of its time.
 * Settling: a follower whose errors do not stay inside the thresholds (see
   :mod:`formation_mpc.results.criteria`) up to the end.
+* Recovery: where the feasibility check warns that the formation cannot be held, a run whose
+  formation is not back inside the thresholds within
+  :data:`~formation_mpc.results.criteria.RECOVERY_WITHIN` (15 s) of a warned span's end
+  (:mod:`formation_mpc.results.recovery`).
 """
 
 from __future__ import annotations
@@ -36,7 +40,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from formation_mpc.core.errors import ConfigurationError
-from formation_mpc.results.criteria import THRESHOLDS
+from formation_mpc.results.criteria import RECOVERY_WITHIN, THRESHOLDS
 from formation_mpc.results.record import SimResult
 
 __all__ = [
@@ -70,12 +74,12 @@ def run_warnings(result: SimResult) -> list[dict[str, Any]]:
 
     Returns:
         One mapping per problem: ``kind`` (``fallbacks``, ``safety_radius``, ``obstacle``,
-        ``saturation``, ``terminal_region``, ``not_settled``), ``message`` and the details
-        of its kind (``time``, ``robots``, ``distance``, ``share``, ...), all plain JSON
-        values.
+        ``saturation``, ``terminal_region``, ``not_settled``, ``not_recovered``), ``message``
+        and the details of its kind (``time``, ``robots``, ``distance``, ``share``, ...),
+        all plain JSON values.
     """
     out: list[dict[str, Any]] = []
-    for check in (_fallbacks, _safety, _obstacle, _saturation, _terminal, _settling):
+    for check in (_fallbacks, _safety, _obstacle, _saturation, _terminal, _settling, _recovery):
         out.extend(check(result))
     return out
 
@@ -304,5 +308,35 @@ def _settling(result: SimResult) -> list[dict[str, Any]]:
             "kind": "not_settled",
             "message": f"not settled: {shown}",
             "robots": stuck,
+        }
+    ]
+
+
+def _recovery(result: SimResult) -> list[dict[str, Any]]:
+    # imported here, as for _settling
+    from formation_mpc.results.metrics import run_recovery
+
+    summary = run_recovery(result)
+    if summary is None:
+        return []
+    late = [x for x in summary["spans"] if x["recovered"] is False]
+    if not late:
+        return []
+    first = late[0]
+    end = first["span"][1]
+    how = (
+        f"back {first['after']:.1f} s after it"
+        if first["after"] is not None
+        else "not back before the next one or the end"
+    )
+    return [
+        {
+            "kind": "not_recovered",
+            "message": (
+                f"not recovered within {RECOVERY_WITHIN:g} s of {len(late)} of "
+                f"{len(summary['spans'])} warned span(s); the first ends at {end:.1f} s, "
+                f"{how}"
+            ),
+            "spans": [x["span"] for x in late],
         }
     ]

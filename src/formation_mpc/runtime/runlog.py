@@ -136,4 +136,7 @@ def record_of(scenario: Any, received: ReceivedLog) -> SimResult:
         from formation_mpc.scenarios.building import build_model
 
         formation = FormationMeasure.of_model(build_model(scenario), scenario.follower_names)
-    return record_run(formation, received.log, received.final_poses, **common)
+    result = record_run(formation, received.log, received.final_poses, **common)
+    if getattr(scenario, "is_team", False):
+        result.warned_spans = scenario.warned_spans()
+    return result

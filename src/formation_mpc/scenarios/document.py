@@ -94,10 +94,15 @@ from pydantic import (
 from formation_mpc.core.errors import ScenarioError
 from formation_mpc.core.robot import RobotSpec
 from formation_mpc.formations import FormationModel, make_model
-from formation_mpc.formations.feasibility import FeasibilityWarning, check_feasibility
+from formation_mpc.formations.feasibility import (
+    FeasibilityWarning,
+    check_feasibility,
+    warned_spans,
+)
 from formation_mpc.formations.graph import LEADER, FormationGraph, Link
 from formation_mpc.formations.patterns import make_pattern
 from formation_mpc.leaders import Leader
+from formation_mpc.results.criteria import WARNED_MERGE
 from formation_mpc.scenarios import checks, team_checks
 from formation_mpc.scenarios.disturbances import DisturbancesConfig
 from formation_mpc.scenarios.errors import problems_from_validation_error
@@ -341,6 +346,18 @@ class Scenario(Section):
         return check_feasibility(
             self.team_graph(), self.build_leader(), self.robot_spec(), self.duration
         )
+
+    def warned_spans(self) -> list[list[float]]:
+        """The intervals ``[start, end]`` (s) where a team's slots cannot be held, merged.
+
+        From :meth:`feasibility_warnings`; spans less than
+        :data:`~formation_mpc.results.criteria.WARNED_MERGE` apart are one. Empty for the
+        paper's models and for a team whose formation can be held all along.
+        """
+        if not self.is_team:
+            return []
+        merged = warned_spans(self.feasibility_warnings(), gap=WARNED_MERGE)
+        return [[a, b] for a, b in merged]
 
     def robot_spec(self) -> RobotSpec:
         """The followers' :class:`~formation_mpc.core.robot.RobotSpec`."""

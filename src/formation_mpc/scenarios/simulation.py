@@ -74,7 +74,7 @@ def _simulate_team_scenario(
     ctrl = (
         build_team_controller(scenario, controller) if isinstance(controller, str) else controller
     )
-    return simulate_team(
+    result = simulate_team(
         graph=scenario.team_graph(),
         robot=scenario.robot_spec(),
         leader=scenario.build_leader(),
@@ -89,3 +89,5 @@ def _simulate_team_scenario(
         safety_radius=scenario.safety_radius,
         disturbances=build_disturbances(scenario) if disturbances is None else disturbances,
     )
+    result.warned_spans = scenario.warned_spans()
+    return result
