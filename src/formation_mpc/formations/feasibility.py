@@ -41,7 +41,9 @@ Everything else is algebraic per sample and vectorised over time (the only numer
 derivative is the rigid turn rate of l-l links, which an l-psi child then takes as its ref's
 rate); the heading of an l-psi link is one small ODE per robot, so a 20-robot, 60 s check
 takes less than 0.1 s here. The first time each robot breaks each limit
-is reported as a :class:`FeasibilityWarning`.
+is reported as a :class:`FeasibilityWarning`, with every interval in which it breaks it
+(``spans``): a run is judged on how soon it is back after them
+(:mod:`formation_mpc.results.recovery`).
 """
 
 from __future__ import annotations
@@ -351,8 +353,8 @@ def check_feasibility(
 
     Returns:
         The warnings, robot by robot in the order of the links, at most
-        one per robot and kind, each at the first time the limit is broken; empty if the
-        formation can be held all along.
+        one per robot and kind, each at the first time the limit is broken and with every
+        interval it is broken in; empty if the formation can be held all along.
 
     Raises:
         ConfigurationError: If ``duration`` is not > 0 or ``n_samples`` < 3.
