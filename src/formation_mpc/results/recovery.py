@@ -89,7 +89,7 @@ def recovery(
         back = _back_at(t, inside, b, stop, hold, last)
         if back is not None:
             entry["back_at"] = back
-            entry["after"] = round(back - b, 9)
+            entry["after"] = round(max(back - b, 0.0), 9)  # back >= b to the sample
         entry["recovered"] = back is not None and back - b <= within + 1e-9
         out.append(entry)
     return out
