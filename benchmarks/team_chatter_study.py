@@ -12,7 +12,10 @@ written from the documented patterns on the documented leaders (spacing 0.5 m un
   through a gap, a diamond of 6 (spacing 0.6 m) behind a sinusoid, and three more wedges of
   7 behind a sinusoid past three obstacles each.
 
-Per run: the kinds of feasibility warning (``warned``), the worst robot's chatter measure
+Per run: the kinds of feasibility warning (``warned``) and, where there are any, how many
+seconds after each warned span the formation is back inside the thresholds
+(``recovery_after``, ``recovered``: all within 15 s; see ``formation_mpc.results.recovery``),
+the worst robot's chatter measure
 (steps a minute, ``metrics.json``'s ``chatter_max``) and which robot, the settling time of
 the last link, the closest two robots and the closest centre to an obstacle's edge.
 ``--rate-weight``, ``--start-factor`` and ``--max-iterations`` override the scenarios' own
@@ -180,6 +183,10 @@ def run_case(path: str, overrides: dict[str, Any]) -> dict[str, Any]:
         # Where the feasibility check says the slots need more than the robots can do (the
         # issue then asks for recovery within 15 s of the warned interval, not settling).
         "warned": sorted({w.kind for w in sc.feasibility_warnings()}),
+        # per warned span: seconds after its end until the formation is back (None: not back
+        # before the next span or the end), and whether every judged span is back in 15 s
+        "recovery_after": [x["after"] for x in (m["recovery"] or {}).get("spans", [])],
+        "recovered": (m["recovery"] or {}).get("recovered"),
         "chatter_max": m.get("chatter_max"),
         "worst_robot": max(chatter, key=chatter.get) if chatter else None,
         "settling_time": s["settling_time"],
@@ -232,6 +239,8 @@ def main() -> None:
         "chatter_over_1": chatty,
         "not_settled": unsettled,
         "not_settled_unwarned": unwarned,
+        "warned_not_recovered": [r["case"] for r in rows if r["recovered"] is False],
+        "warned_recovered": [r["case"] for r in rows if r["recovered"] is True],
     }
     print(json.dumps(summary))
     out = {"machine": machine_info(), "overrides": overrides, "summary": summary, "rows": rows}
