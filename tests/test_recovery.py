@@ -92,6 +92,20 @@ def test_never_back_and_a_span_to_the_end() -> None:
     assert recovery_summary([to_end])["recovered"] is None
 
 
+def test_spans_the_run_cannot_judge() -> None:
+    t = np.round(np.arange(0.0, 40.0 + 1e-9, 0.2), 9)
+    # back 3 s after the span, but only 2 s before the run ends: not yet held 10 s
+    (x,) = recovery(t, _errors(t, [(30.0, 38.0)]), THR, [(30.0, 35.0)])
+    assert x["back_at"] == 38.0 and x["recovered"] is None
+    # not back, but the run ends 5 s after the span: too soon to say
+    (x,) = recovery(t, _errors(t, [(30.0, 41.0)]), THR, [(30.0, 35.0)])
+    assert x["back_at"] is None and x["recovered"] is None
+    # not back before a next span that starts 5 s after: cannot tell either
+    x, y = recovery(t, _errors(t, [(0.0, 22.0)]), THR, [(5.0, 10.0), (15.0, 18.0)])
+    assert x["recovered"] is None
+    assert y["back_at"] == 22.0 and y["recovered"] is True  # 4 s after 18 s, held to 32 s
+
+
 def _result(warned: list[list[float]], outside: list[tuple[float, float]]) -> SimResult:
     t = np.round(np.arange(0.0, 60.0 + 1e-9, 0.2), 9)
     k = len(t) - 1

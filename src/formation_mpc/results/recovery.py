@@ -10,9 +10,14 @@ formation is judged instead by how soon it is back after each such *warned span*
 first sample time, at or after the span's end, from which every formation error stays inside
 the settling thresholds (:data:`~formation_mpc.results.criteria.THRESHOLDS`) for
 :data:`~formation_mpc.results.criteria.SETTLE_HOLD` seconds, or up to the start of the next
-span or the end of the run, if that comes first. The span is *recovered* when that time is
-at most :data:`~formation_mpc.results.criteria.RECOVERY_WITHIN` seconds after its end. A span
-that lasts to the end of the run is not judged.
+span (the formation may leave the thresholds again as soon as that begins), whichever comes
+first. The span is *recovered* when that time is at most
+:data:`~formation_mpc.results.criteria.RECOVERY_WITHIN` seconds after its end, and *not
+recovered* when it is later or never comes. The run cannot tell, and the span is not judged
+(``None``), when it lasts to the run's end, when the next span or the run's end comes less
+than ``RECOVERY_WITHIN`` after it and the formation is not back by then, and when the
+formation is back in time but the run ends before it has held there for ``SETTLE_HOLD``
+(as a formation that enters the band in the last instants has not settled).
 """
 
 from __future__ import annotations
@@ -49,6 +54,24 @@ def _back_at(
     return None
 
 
+def _judged(
+    back: float | None,
+    end: float,
+    stop: float,
+    run_end: float,
+    last: bool,
+    within: float,
+    hold: float,
+) -> bool | None:
+    """Whether a span ending at ``end`` recovered: ``None`` where the run cannot tell."""
+    if back is not None and back - end <= within + 1e-9:
+        # back in time; at the run's end it must also have held there for ``hold`` s
+        return None if last and back + hold > run_end + 1e-9 else True
+    if back is None and stop - end < within - 1e-9:
+        return None  # the next span, or the run's end, comes too soon to tell
+    return False
+
+
 def recovery(
     times: NDArray[np.float64],
     errors: NDArray[np.float64],
@@ -70,8 +93,8 @@ def recovery(
     Returns:
         One entry per span: ``span`` ``[start, end]``, ``back_at`` (s, or ``None`` when the
         errors do not come back before the next span or the run's end), ``after`` (s after
-        the span's end, or ``None``) and ``recovered`` (``None`` for a span that lasts to the
-        end of the run).
+        the span's end, or ``None``) and ``recovered`` (``True``, ``False``, or ``None`` where
+        the run cannot tell; see the module notes).
     """
     t = np.asarray(times, dtype=float)
     e = np.asarray(errors, dtype=float)
@@ -90,7 +113,7 @@ def recovery(
         if back is not None:
             entry["back_at"] = back
             entry["after"] = round(max(back - b, 0.0), 9)  # back >= b to the sample
-        entry["recovered"] = back is not None and back - b <= within + 1e-9
+        entry["recovered"] = _judged(back, b, stop, float(t[-1]), last, within, hold)
         out.append(entry)
     return out
 
@@ -98,7 +121,7 @@ def recovery(
 def recovery_summary(entries: list[dict[str, Any]]) -> dict[str, Any]:
     """``metrics.json``'s ``recovery`` entry: the spans, and whether every judged one recovered.
 
-    ``recovered`` is ``None`` when no span could be judged (each lasts to the run's end).
+    ``recovered`` is ``None`` when no span could be judged.
     """
     judged = [x["recovered"] for x in entries if x["recovered"] is not None]
     return {
