@@ -464,6 +464,30 @@ def test_every_robot_of_a_12_robot_team_has_its_own_colour_and_name():
                 if (t.get_gid() or "").startswith("name:")]  # fmt: skip
 
 
+def test_warned_spans_are_shaded_on_every_time_panel_and_named_once():
+    from formation_mpc.plots.warned import WARNED_LABEL
+
+    result = team_result(12)
+    result.warned_spans = [[5.0, 9.0], [20.0, 20.0]]
+    fig = viz.plot_result(result)
+    shaded = {id(ax): [p for p in ax.patches if p.get_gid() == "warned"] for ax in fig.axes}
+    (ax_xy,) = _panel(fig, "(a)")
+    assert not shaded[id(ax_xy)]  # not on the paths
+    timed = [ax for ax in fig.axes if ax is not ax_xy]
+    assert len(timed) == 5  # v, w, the two error panels, the separation
+    for ax in timed:
+        spans = shaded[id(ax)]
+        assert len(spans) == 2, ax.get_ylabel()
+        x0, x1 = sorted(p.get_x() for p in spans), sorted(p.get_x() + p.get_width() for p in spans)
+        assert x0 == pytest.approx([5.0, 20.0]) and x1[0] == pytest.approx(9.0)
+        assert x1[1] > 20.0  # a one-sample span is drawn as a visible sliver
+    (legend,) = fig.legends
+    assert [t.get_text() for t in legend.get_texts()].count(WARNED_LABEL) == 1
+    plain = viz.plot_result(team_result(12))
+    assert not [p for ax in plain.axes for p in ax.patches if p.get_gid() == "warned"]
+    assert WARNED_LABEL not in [t.get_text() for t in plain.legends[0].get_texts()]
+
+
 def test_robot_colours_are_distinct_for_large_teams():
     from formation_mpc.plots.style import FOLLOWER_COLOURS, robot_colours
 

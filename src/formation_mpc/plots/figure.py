@@ -37,6 +37,7 @@ from formation_mpc.plots.style import (
     palette_colour,
     robot_colours,
 )
+from formation_mpc.plots.warned import WARNED, WARNED_LABEL, draw_warned_spans
 from formation_mpc.results.files import atomic_path
 from formation_mpc.results.record import SimResult
 from formation_mpc.results.warnings import run_warnings, warning_line
@@ -134,6 +135,8 @@ def plot_result(
         draw_states(state_axes, groups, runs, tags)
     if rows:
         draw_separation(sep_axes, rows, result)
+    if result.warned_spans:
+        draw_warned_spans([ax_v, ax_w, *state_axes, *sep_axes], result.warned_spans)
     if events:
         tops = [ax_v, state_axes[0], *sep_axes[:1]]
         draw_events([ax_v, ax_w, *state_axes, *sep_axes], events, tops)
@@ -215,6 +218,7 @@ def _shared_legend(
     ``tags`` names the main and the comparison run; empty when there is no comparison.
     """
     from matplotlib.lines import Line2D
+    from matplotlib.patches import Patch
 
     dart_marker: dict[str, Any] = {"marker": dart(0.0), "markeredgecolor": "#1a1a1a"}
     handles = [Line2D([], [], **LEADER_PATH, label="virtual leader")]
@@ -240,6 +244,8 @@ def _shared_legend(
         Line2D([], [], color=INK, **style, label=tag)
         for style, tag in zip((MAIN, COMPARE), tags, strict=False)
     ]
+    if result.warned_spans:
+        handles.append(Patch(label=WARNED_LABEL, **WARNED))
     ncol = min(len(handles), 12)
     fig.legend(
         handles=handles,
