@@ -217,11 +217,12 @@ def _shared_legend(
 
     ``tags`` names the main and the comparison run; empty when there is no comparison.
     """
+    from matplotlib.artist import Artist
     from matplotlib.lines import Line2D
     from matplotlib.patches import Patch
 
     dart_marker: dict[str, Any] = {"marker": dart(0.0), "markeredgecolor": "#1a1a1a"}
-    handles = [Line2D([], [], **LEADER_PATH, label="virtual leader")]
+    handles: list[Artist] = [Line2D([], [], **LEADER_PATH, label="virtual leader")]
     short = len(colours) <= MANY_FOLLOWERS
     handles += [
         Line2D([], [], color=colours[name], **MAIN, label=follower_label(name) if short else name)
