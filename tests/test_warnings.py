@@ -11,6 +11,7 @@ import pytest
 from formation_mpc.results import SimResult
 from formation_mpc.results.metrics import compute_metrics
 from formation_mpc.results.warnings import (
+    CHATTER_LIMIT,
     FALLBACK_SHARE,
     SATURATION_AFTER,
     SATURATION_HOLD,
@@ -148,6 +149,21 @@ def test_saturation_in_the_first_seconds_or_briefly_is_no_warning():
     result.commands[50 : 50 + int(SATURATION_HOLD / STEP), 0, 1] = math.pi / 2  # exactly 5 s
     result.commands[80:140, 1, 0] = 0.0  # standing still at v_min = 0
     assert kinds(result) == []
+
+
+def test_chatter_over_one_step_a_minute_warns_and_one_burst_in_two_minutes_does_not():
+    # 120 s: one 3-step bang-bang burst of f2's v is 1.5 steps a minute; over 2 minutes of
+    # a run it would be 1 (not over the limit)
+    result = team(duration=120.0)
+    result.commands[100:103, 1, 0] = [0.8, 0.0, 0.8]  # steps 100..102 each reverse
+    (w,) = run_warnings(result)
+    assert w["kind"] == "chatter" and w["robots"] == ["f2"]
+    assert w["per_minute"] == {"f2": pytest.approx(1.5)}
+    assert w["message"] == "commands chatter (steps a minute, over 1): f2 1.5"
+    quiet = team(duration=120.0)
+    quiet.commands[100:102, 1, 0] = [0.8, 0.0]  # a dip: 2 reversing steps, no oscillation
+    assert kinds(quiet) == []
+    assert CHATTER_LIMIT == 1.0
 
 
 def test_terminal_region_rarely_held_warns():

@@ -26,6 +26,10 @@ The thresholds and why they are where they are:
   most of its time.
 * Settling: a follower whose errors do not stay inside the thresholds (see
   :mod:`formation_mpc.results.criteria`) up to the end.
+* Chatter: a robot with more than :data:`CHATTER_LIMIT` (1) step a minute in a sustained
+  bang-bang oscillation of its commands (:mod:`formation_mpc.results.chatter`; a smooth run
+  scores 0, and the teams' defaults are tuned to keep every shipped scenario at 0): a real
+  drive cannot follow such commands.
 * Recovery: where the feasibility check warns that the formation cannot be held, a run whose
   formation is not back inside the thresholds within
   :data:`~formation_mpc.results.criteria.RECOVERY_WITHIN` (15 s) of a warned span's end
@@ -40,10 +44,12 @@ import numpy as np
 from numpy.typing import NDArray
 
 from formation_mpc.core.errors import ConfigurationError
+from formation_mpc.results.chatter import chatter_per_minute
 from formation_mpc.results.criteria import RECOVERY_WITHIN, THRESHOLDS
 from formation_mpc.results.record import SimResult
 
 __all__ = [
+    "CHATTER_LIMIT",
     "FALLBACK_SHARE",
     "SATURATION_AFTER",
     "SATURATION_HOLD",
@@ -61,6 +67,8 @@ SATURATION_AFTER = 5.0
 SATURATION_HOLD = 5.0
 #: Smallest share of steps whose plan must end in the terminal region.
 TERMINAL_SHARE = 0.5
+#: Most steps a minute in a sustained oscillation of a robot's commands that is no warning.
+CHATTER_LIMIT = 1.0
 
 #: Tolerance (relative to the limit, at least 1e-9) within which a command is at its limit.
 _AT_LIMIT = 1e-6
@@ -74,12 +82,23 @@ def run_warnings(result: SimResult) -> list[dict[str, Any]]:
 
     Returns:
         One mapping per problem: ``kind`` (``fallbacks``, ``safety_radius``, ``obstacle``,
-        ``saturation``, ``terminal_region``, ``not_settled``, ``not_recovered``), ``message``
+        ``saturation``, ``chatter``, ``terminal_region``, ``not_settled``, ``not_recovered``),
+        ``message``
         and the details of its kind (``time``, ``robots``, ``distance``, ``share``, ...),
         all plain JSON values.
     """
     out: list[dict[str, Any]] = []
-    for check in (_fallbacks, _safety, _obstacle, _saturation, _terminal, _settling, _recovery):
+    checks = (
+        _fallbacks,
+        _safety,
+        _obstacle,
+        _saturation,
+        _chatter,
+        _terminal,
+        _settling,
+        _recovery,
+    )
+    for check in checks:
         out.extend(check(result))
     return out
 
@@ -260,6 +279,30 @@ def _saturation(result: SimResult) -> list[dict[str, Any]]:
                 }
             )
     return out
+
+
+def _chatter(result: SimResult) -> list[dict[str, Any]]:
+    if not len(result.commands) or not {"v_max", "w_max"} <= set(result.limits):
+        return []
+    per_robot = chatter_per_minute(
+        result.commands, result.times, result.limits, result.follower_names
+    )
+    over = sorted(
+        ((rate, name) for name, rate in per_robot.items() if rate > CHATTER_LIMIT),
+        key=lambda x: (-x[0], result.follower_names.index(x[1])),
+    )
+    if not over:
+        return []
+    shown = ", ".join(f"{name} {rate:.1f}" for rate, name in over[:4])
+    more = f" and {len(over) - 4} more" if len(over) > 4 else ""
+    return [
+        {
+            "kind": "chatter",
+            "message": f"commands chatter (steps a minute, over {CHATTER_LIMIT:g}): {shown}{more}",
+            "robots": [name for _, name in over],
+            "per_minute": {name: rate for rate, name in over},
+        }
+    ]
 
 
 def _terminal(result: SimResult) -> list[dict[str, Any]]:
