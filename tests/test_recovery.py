@@ -17,7 +17,7 @@ from formation_mpc.leaders.paths import make_leader
 from formation_mpc.results import compute_metrics, load_result, write_run
 from formation_mpc.results.criteria import RECOVERY_WITHIN, THRESHOLDS
 from formation_mpc.results.record import SimResult
-from formation_mpc.results.recovery import recovery, recovery_summary
+from formation_mpc.results.recovery import clip_spans, recovery, recovery_summary
 from formation_mpc.scenarios import load_scenario
 
 ROBOT = RobotSpec(d=0.1, v_max=0.8, w_max=math.pi / 2)
@@ -169,3 +169,17 @@ def test_a_team_scenario_carries_its_warned_spans() -> None:
     assert spans == [[a, b] for a, b in expected] and len(spans) >= 2
     assert load_scenario("team-wedge-10").warned_spans() == []  # feasible
     assert load_scenario("paper-fig2").warned_spans() == []  # not a team
+
+
+def test_a_shorter_run_keeps_the_spans_it_reached() -> None:
+    sc = load_scenario("team-wedge-10").replace(
+        **{"leader": LEMNISCATE, "pattern.n": 8, "pattern.spacing": 0.58}
+    )
+    (a, b), *_ = sc.warned_spans()
+    assert clip_spans([[a, b], [b + 20.0, b + 25.0]], b - 1.0) == [[a, b - 1.0]]
+    assert clip_spans([[a, b]], a - 0.5) == []
+    from formation_mpc.scenarios.simulation import simulate
+
+    res = simulate(sc, "mpc", duration=round(a + 1.0, 1))  # stops inside the first span
+    assert res.warned_spans == [[a, pytest.approx(res.times[-1])]]
+    assert compute_metrics(res)["recovery"]["spans"][0]["recovered"] is None

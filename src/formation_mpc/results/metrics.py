@@ -14,7 +14,7 @@ from formation_mpc.results.certificate import certificate_summary
 from formation_mpc.results.chatter import chatter_metrics
 from formation_mpc.results.criteria import SETTLE_HOLD, THRESHOLDS
 from formation_mpc.results.record import SimResult
-from formation_mpc.results.recovery import recovery, recovery_summary
+from formation_mpc.results.recovery import clip_spans, recovery, recovery_summary
 from formation_mpc.results.warnings import run_warnings
 
 __all__ = [
@@ -100,8 +100,11 @@ def run_recovery(result: SimResult) -> dict[str, Any] | None:
     """
     if not result.warned_spans or len(result.times) == 0:
         return None
+    spans = clip_spans(result.warned_spans, float(result.times[-1]))
+    if not spans:
+        return None
     thr = _thresholds(result.angle_states, tuple(range(len(result.state_names))))
-    return recovery_summary(recovery(result.times, result.errors, thr, result.warned_spans))
+    return recovery_summary(recovery(result.times, result.errors, thr, spans))
 
 
 def _follower_states(result: SimResult) -> tuple[tuple[int, ...], ...]:

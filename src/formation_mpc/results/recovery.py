@@ -30,7 +30,16 @@ from numpy.typing import NDArray
 
 from formation_mpc.results.criteria import RECOVERY_WITHIN, SETTLE_HOLD
 
-__all__ = ["recovery", "recovery_summary"]
+__all__ = ["clip_spans", "recovery", "recovery_summary"]
+
+
+def clip_spans(spans: Sequence[Sequence[float]], end: float) -> list[list[float]]:
+    """The spans that begin by ``end`` (s), each cut off there.
+
+    A run's spans, when it stopped before the time the feasibility check covered (a
+    shorter duration, a failed run).
+    """
+    return [[float(a), min(float(b), end)] for a, b in spans if float(a) <= end]
 
 
 def _back_at(

@@ -23,6 +23,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from formation_mpc.results.record import SimResult
+from formation_mpc.results.recovery import clip_spans
 from formation_mpc.runtime.errors import MessageError
 from formation_mpc.sim.log import RunLog
 from formation_mpc.sim.loop import record_run
@@ -137,6 +138,6 @@ def record_of(scenario: Any, received: ReceivedLog) -> SimResult:
 
         formation = FormationMeasure.of_model(build_model(scenario), scenario.follower_names)
     result = record_run(formation, received.log, received.final_poses, **common)
-    if getattr(scenario, "is_team", False):
-        result.warned_spans = scenario.warned_spans()
+    if getattr(scenario, "is_team", False) and len(result.times):
+        result.warned_spans = clip_spans(scenario.warned_spans(), float(result.times[-1]))
     return result

@@ -6,6 +6,7 @@ from collections.abc import Callable
 from typing import Any
 
 from formation_mpc.results.record import SimResult
+from formation_mpc.results.recovery import clip_spans
 from formation_mpc.scenarios.building import (
     build_controller,
     build_disturbances,
@@ -89,5 +90,6 @@ def _simulate_team_scenario(
         safety_radius=scenario.safety_radius,
         disturbances=build_disturbances(scenario) if disturbances is None else disturbances,
     )
-    result.warned_spans = scenario.warned_spans()
+    if len(result.times):
+        result.warned_spans = clip_spans(scenario.warned_spans(), float(result.times[-1]))
     return result
