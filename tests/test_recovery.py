@@ -75,39 +75,70 @@ def test_recovery_times_after_each_span() -> None:
 def test_back_only_counts_when_it_stays_back() -> None:
     t = np.round(np.arange(0.0, 60.0 + 1e-9, 0.2), 9)
     # inside for 3 s at 12-15 s, out again, back for good at 21 s: back at 21 s, not 12 s
-    e = _errors(t, [(0.0, 12.0), (15.0, 21.0)])
+    e = _errors(t, [(4.0, 12.0), (15.0, 21.0)])
     (x,) = recovery(t, e, THR, [(5.0, 10.0)])
     assert x["back_at"] == 21.0 and x["recovered"] is True
     # ... unless the next span starts first: then inside up to it is back
     x, _ = recovery(t, e, THR, [(5.0, 10.0), (15.0, 20.0)])
     assert x["back_at"] == 12.0 and x["after"] == pytest.approx(2.0)
+    # ... even for a single sample just before it (the hold ends where the next span begins)
+    e = _errors(t, [(4.0, 19.8)])
+    x, _ = recovery(t, e, THR, [(5.0, 10.0), (20.0, 25.0)])
+    assert x["back_at"] == 19.8 and x["recovered"] is True
 
 
 def test_never_back_and_a_span_to_the_end() -> None:
     t = np.round(np.arange(0.0, 40.0 + 1e-9, 0.2), 9)
-    e = _errors(t, [(0.0, 41.0)])
+    e = _errors(t, [(3.0, 41.0)])
     never, to_end = recovery(t, e, THR, [(5.0, 10.0), (30.0, 40.0)])
-    assert never["back_at"] is None and never["recovered"] is False
-    assert to_end["recovered"] is None  # nothing to judge
+    assert never["back_at"] is None and never["recovered"] is False  # 20 s to the next span
+    assert to_end["recovered"] is None and to_end["reason"] == "to the end"
     assert recovery_summary([to_end])["recovered"] is None
+
+
+def test_the_end_of_the_run_does_not_cut_the_hold_short() -> None:
+    t = np.round(np.arange(0.0, 60.0 + 1e-9, 0.2), 9)
+    # inside again only at the last sample: not back, and 50 s was room enough to see it
+    (x,) = recovery(t, _errors(t, [(2.0, 59.9)]), THR, [(5.0, 10.0)])
+    assert x["back_at"] is None and x["after"] is None and x["recovered"] is False
+    # back 3 s after the span, 2 s before the run's end: no 10 s hold fits, too soon to say
+    t = np.round(np.arange(0.0, 40.0 + 1e-9, 0.2), 9)
+    (x,) = recovery(t, _errors(t, [(30.0, 38.0)]), THR, [(30.0, 35.0)])
+    assert x["back_at"] is None and x["recovered"] is None and x["reason"] == "too short"
 
 
 def test_spans_the_run_cannot_judge() -> None:
     t = np.round(np.arange(0.0, 40.0 + 1e-9, 0.2), 9)
-    # back 3 s after the span, but only 2 s before the run ends: not yet held 10 s
-    (x,) = recovery(t, _errors(t, [(30.0, 38.0)]), THR, [(30.0, 35.0)])
-    assert x["back_at"] == 38.0 and x["recovered"] is None
-    # not back, but the run ends 5 s after the span: too soon to say
+    # not back, and the run ends 5 s after the span
     (x,) = recovery(t, _errors(t, [(30.0, 41.0)]), THR, [(30.0, 35.0)])
-    assert x["back_at"] is None and x["recovered"] is None
-    # not back before a next span that starts 5 s after: cannot tell either
-    x, y = recovery(t, _errors(t, [(0.0, 22.0)]), THR, [(5.0, 10.0), (15.0, 18.0)])
-    assert x["recovered"] is None
+    assert x["back_at"] is None and x["recovered"] is None and x["reason"] == "too short"
+    # not back before a next span that starts 5 s after
+    x, y = recovery(t, _errors(t, [(2.0, 22.0)]), THR, [(5.0, 10.0), (15.0, 18.0)])
+    assert x["recovered"] is None and x["reason"] == "too short"
     assert y["back_at"] == 22.0 and y["recovered"] is True  # 4 s after 18 s, held to 32 s
+    # warned while still closing on the slots from the start: judged by settling instead
+    (z,) = recovery(t, _errors(t, [(0.0, 20.0)]), THR, [(0.05, 3.0)])
+    assert z["recovered"] is None and z["reason"] == "approach"
+    summary = recovery_summary([x, y, z])
+    assert summary["judged"] == 1 and summary["recovered"] is True
+    assert summary["worst_after"] == pytest.approx(4.0)
 
 
-def _result(warned: list[list[float]], outside: list[tuple[float, float]]) -> SimResult:
-    t = np.round(np.arange(0.0, 60.0 + 1e-9, 0.2), 9)
+def test_clipped_spans_keep_only_what_began_before_the_end() -> None:
+    assert clip_spans([[5.0, 10.0], [20.0, 25.0]], 20.0) == [[5.0, 10.0]]
+    assert clip_spans([[5.0, 10.0], [18.0, 25.0]], 20.0) == [[5.0, 10.0], [18.0, 20.0]]
+    t = np.round(np.arange(0.0, 20.0 + 1e-9, 0.2), 9)
+    e = _errors(t, [(4.0, 12.0)])
+    # a span at the very end must not make the one before it "not last"
+    alone = recovery(t, e, THR, clip_spans([[5.0, 10.0]], 20.0))
+    assert recovery(t, e, THR, clip_spans([[5.0, 10.0], [20.0, 25.0]], 20.0)) == alone
+    assert alone[0]["recovered"] is None  # back at 12 s, but a 10 s hold does not fit
+
+
+def _result(
+    warned: list[list[float]], outside: list[tuple[float, float]], duration: float = 60.0
+) -> SimResult:
+    t = np.round(np.arange(0.0, duration + 1e-9, 0.2), 9)
     k = len(t) - 1
     desired = np.array([0.5, math.pi])
     return SimResult(
@@ -136,7 +167,7 @@ def test_metrics_warn_of_a_late_recovery_and_the_record_keeps_the_spans(tmp_path
     assert m["recovery"]["spans"][0]["after"] == pytest.approx(20.0)
     (w,) = [w for w in m["warnings"] if w["kind"] == "not_recovered"]
     assert w["spans"] == [[5.0, 10.0]]
-    assert "not recovered within 15 s of 1 of 1 warned span(s)" in w["message"]
+    assert "not recovered within 15 s of 1 of 1 warned span(s) judged" in w["message"]
     assert "back 20.0 s after it" in w["message"]
     write_run(late, tmp_path)
     assert load_result(tmp_path).warned_spans == [[5.0, 10.0]]
@@ -147,16 +178,28 @@ def test_metrics_warn_of_a_late_recovery_and_the_record_keeps_the_spans(tmp_path
     soon = compute_metrics(_result([[5.0, 10.0]], [(4.0, 16.0)]))
     assert soon["recovery"]["recovered"] is True
     assert not [w for w in soon["warnings"] if w["kind"] == "not_recovered"]
-    assert "back within 15 s of 1 warned span(s) (worst 6.0 s)" in summary_line(soon)
+    assert "back within 15 s of 1 of 1 warned span (worst 6.0 s)" in summary_line(soon)
+    assert not [w for w in soon["warnings"] if w["kind"] == "not_settled"]  # judged by recovery
+    # one that leaves the band again at the end has not settled: a warned run that was
+    # back in time is judged by its recovery, an unwarned one by its settling
+    again = compute_metrics(_result([[5.0, 10.0]], [(4.0, 16.0), (55.0, 61.0)]))
+    assert again["recovery"]["recovered"] is True
+    assert not [w for w in again["warnings"] if w["kind"] == "not_settled"]
+    assert [w["kind"] for w in compute_metrics(_result([], [(55.0, 61.0)]))["warnings"]] == [
+        "not_settled"
+    ]
     assert compute_metrics(_result([], [(4.0, 16.0)]))["recovery"] is None
 
 
-def test_summary_line_names_the_worst_chatter() -> None:
-    res = _result([], [])
-    res.commands[10:20, 0, 0] = np.where(np.arange(10) % 2, 0.0, 0.8)  # bang-bang in v
+def test_summary_line_names_the_worst_chatter_up_to_the_warning() -> None:
+    res = _result([], [], duration=180.0)
+    res.commands[10:13, 0, 0] = [0.8, 0.0, 0.8]  # steps 10 to 12 reverse: 1 a minute
     line = summary_line(compute_metrics(res))
-    # steps 10 to 19 each reverse (into and out of 0.3 m/s at either end): 10 in a minute
-    assert "chatter 10.0 steps/min (j)" in line
+    assert "chatter 1.0 steps/min (j)" in line and "WARNING" not in line
+    res.commands[50:53, 0, 0] = [0.8, 0.0, 0.8]  # 2 a minute: the warning says it, once
+    line = summary_line(compute_metrics(res))
+    assert "chatter 2.0" not in line and "WARNING commands chatter" in line
+    assert "j 2.0" in line
     assert "chatter 0" in summary_line(compute_metrics(_result([], [])))
 
 
@@ -165,8 +208,14 @@ def test_a_team_scenario_carries_its_warned_spans() -> None:
         **{"leader": LEMNISCATE, "pattern.n": 8, "pattern.spacing": 0.58}
     )
     spans = sc.warned_spans()
-    expected = warned_spans(sc.feasibility_warnings(), gap=1.0)
-    assert spans == [[a, b] for a, b in expected] and len(spans) >= 2
+    # the last robot's two backward stretches (see the first test), within the run
+    back = [w for w in sc.feasibility_warnings() if w.kind == "backwards"]
+    assert len(spans) == 2 and len(back) == 1
+    for (a, b), (wa, wb) in zip(spans, back[0].spans, strict=True):
+        assert a <= wa and wb <= b  # merged spans cover every warning's own
+    assert 0.0 <= spans[0][0] < spans[0][1] < spans[1][0] < spans[1][1] <= sc.duration
+    assert all(x == round(x, 9) for span in spans for x in span)
+    assert sc.warned_spans(duration=spans[1][0] - 1.0) == [spans[0]]  # a shorter check
     assert load_scenario("team-wedge-10").warned_spans() == []  # feasible
     assert load_scenario("paper-fig2").warned_spans() == []  # not a team
 

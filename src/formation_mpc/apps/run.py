@@ -35,6 +35,7 @@ from formation_mpc.results.files import (
     write_run,
 )
 from formation_mpc.results.record import SimResult
+from formation_mpc.results.warnings import CHATTER_LIMIT
 from formation_mpc.scenarios import Scenario
 from formation_mpc.scenarios.building import build_controller, build_team_controller
 from formation_mpc.scenarios.simulation import simulate
@@ -464,24 +465,40 @@ def summary_line(metrics: dict[str, Any]) -> str:
 
 
 def _chatter_part(metrics: dict[str, Any]) -> str | None:
-    """``chatter 3.0 steps/min (f4)``: the worst robot's measure, ``chatter 0`` when none."""
+    """``chatter 0``, or the worst robot's measure up to the warning's limit.
+
+    Above :data:`~formation_mpc.results.warnings.CHATTER_LIMIT` the run's ``chatter``
+    warning says it, so the line does not repeat it.
+    """
     per_robot: dict[str, float] = metrics.get("chatter") or {}
     if not per_robot:
         return None
     worst = max(per_robot, key=lambda n: per_robot[n])
     if per_robot[worst] <= 0:
         return "chatter 0"
+    if per_robot[worst] > CHATTER_LIMIT:
+        return None
     return f"chatter {per_robot[worst]:.1f} steps/min ({worst})"
 
 
 def _recovery_part(summary: dict[str, Any] | None) -> str | None:
-    """``back within 15 s of 2 warned span(s) (worst 6.9 s)``, when every judged span is."""
-    if not summary or summary.get("recovered") is not True:
-        return None  # a late recovery is one of the warnings
-    judged = [x for x in summary["spans"] if x["recovered"] is not None]
+    """How the formation came back after the warned spans (a late return is a warning).
+
+    ``back within 15 s of 2 of 3 warned spans (worst 6.9 s; 1 not judged)``, or
+    ``recovery not judged (2 warned spans)`` where the run can tell of none.
+    """
+    if not summary:
+        return None
+    spans, judged = len(summary["spans"]), summary["judged"]
+    if summary["recovered"] is None:
+        return f"recovery not judged ({spans} warned span{'s' if spans != 1 else ''})"
+    if summary["recovered"] is not True:
+        return None
+    rest = spans - judged
+    unjudged = f"; {rest} not judged" if rest else ""
     return (
-        f"back within {summary['within_s']:g} s of {len(judged)} warned span(s) "
-        f"(worst {summary['worst_after']:.1f} s)"
+        f"back within {summary['within_s']:g} s of {judged} of {spans} warned "
+        f"span{'s' if spans != 1 else ''} (worst {summary['worst_after']:.1f} s{unjudged})"
     )
 
 

@@ -139,7 +139,7 @@ def warned_spans(warnings: list[FeasibilityWarning], gap: float = 0.0) -> list[t
     spans = sorted(s for w in warnings for s in w.spans)
     merged: list[tuple[float, float]] = []
     for a, b in spans:
-        if merged and a - merged[-1][1] <= gap:
+        if merged and a - merged[-1][1] <= gap + 1e-9:  # sample times carry rounding
             merged[-1] = (merged[-1][0], max(merged[-1][1], b))
         else:
             merged.append((a, b))

@@ -6,22 +6,34 @@ backwards), no controller holds the formation there, and settling is the wrong t
 formation is judged instead by how soon it is back after each such *warned span*.
 
 :func:`recovery` takes the run's formation errors and the merged warned spans
-(:func:`~formation_mpc.formations.feasibility.warned_spans`). For each span it finds the
-first sample time, at or after the span's end, from which every formation error stays inside
-the settling thresholds (:data:`~formation_mpc.results.criteria.THRESHOLDS`) for
+(:func:`~formation_mpc.formations.feasibility.warned_spans`). For each span it finds when
+the formation is *back*: the first sample time, at or after the span's end, from which every
+formation error stays inside the settling thresholds
+(:data:`~formation_mpc.results.criteria.THRESHOLDS`) for
 :data:`~formation_mpc.results.criteria.SETTLE_HOLD` seconds, or up to the start of the next
-span (the formation may leave the thresholds again as soon as that begins), whichever comes
-first. The span is *recovered* when that time is at most
-:data:`~formation_mpc.results.criteria.RECOVERY_WITHIN` seconds after its end, and *not
-recovered* when it is later or never comes. The run cannot tell, and the span is not judged
-(``None``), when it lasts to the run's end, when the next span or the run's end comes less
-than ``RECOVERY_WITHIN`` after it and the formation is not back by then, and when the
-formation is back in time but the run ends before it has held there for ``SETTLE_HOLD``
-(as a formation that enters the band in the last instants has not settled).
+span if that comes first (the formation may leave the thresholds again as soon as that
+begins). The run's end does not cut the hold short: a formation that enters the band in the
+last instants is not back, as it has not settled. The span is *recovered* when the formation
+is back at most :data:`~formation_mpc.results.criteria.RECOVERY_WITHIN` seconds after the
+span's end, and *not recovered* when it is back later, or never where the run went on long
+enough to see it.
+
+The run cannot tell, and the span is not judged (``recovered`` ``None``, with the
+``reason``), when:
+
+- ``"to the end"``: the span lasts to the run's end;
+- ``"approach"``: the span ends before the formation has first been inside the thresholds,
+  while the robots are still closing on their slots from the start (a warning in the first
+  seconds of a run whose starts are off the pattern); the run is then judged by its
+  settling, as one without warnings is;
+- ``"too short"``: the formation is not back, and the next span starts less than
+  ``RECOVERY_WITHIN`` after it, or the run ends less than ``RECOVERY_WITHIN +
+  SETTLE_HOLD`` after it (too soon to see a hold begin in time).
 """
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from typing import Any
 
@@ -34,12 +46,12 @@ __all__ = ["clip_spans", "recovery", "recovery_summary"]
 
 
 def clip_spans(spans: Sequence[Sequence[float]], end: float) -> list[list[float]]:
-    """The spans that begin by ``end`` (s), each cut off there.
+    """The spans that begin before ``end`` (s), each cut off there.
 
     A run's spans, when it stopped before the time the feasibility check covered (a
-    shorter duration, a failed run).
+    shorter duration, a failed run). A span that would begin at ``end`` itself is dropped.
     """
-    return [[float(a), min(float(b), end)] for a, b in spans if float(a) <= end]
+    return [[float(a), min(float(b), end)] for a, b in spans if float(a) < end - 1e-9]
 
 
 def _back_at(
@@ -50,35 +62,32 @@ def _back_at(
     hold: float,
     last: bool,
 ) -> float | None:
-    """First sample time from ``start`` on from which ``inside`` holds ``hold`` s, or to ``stop``.
+    """First sample time from ``start`` on from which ``inside`` holds for ``hold`` s.
 
-    ``stop`` is the next span's start (excluded) or, when ``last``, the run's end (included).
+    Before a next span starting at ``stop`` the hold may be cut short there (the samples
+    from ``stop`` on are not looked at); when ``last``, ``stop`` is the run's end, and the
+    whole hold must fit before it.
     """
     before = times <= stop + 1e-9 if last else times < stop - 1e-9
     idx = np.flatnonzero((times >= start - 1e-9) & before)
     for k in idx:
-        seg = idx[(times[idx] >= times[k]) & (times[idx] <= times[k] + hold + 1e-9)]
+        t0 = float(times[k])
+        if last and t0 + hold > stop + 1e-9:
+            return None  # no hold starting here fits into the run
+        seg = idx[(times[idx] >= t0) & (times[idx] <= t0 + hold + 1e-9)]
         if inside[seg].all():
-            return round(float(times[k]), 9)
+            return round(t0, 9)
     return None
 
 
-def _judged(
-    back: float | None,
-    end: float,
-    stop: float,
-    run_end: float,
-    last: bool,
-    within: float,
-    hold: float,
-) -> bool | None:
-    """Whether a span ending at ``end`` recovered: ``None`` where the run cannot tell."""
-    if back is not None and back - end <= within + 1e-9:
-        # back in time; at the run's end it must also have held there for ``hold`` s
-        return None if last and back + hold > run_end + 1e-9 else True
-    if back is None and stop - end < within - 1e-9:
-        return None  # the next span, or the run's end, comes too soon to tell
-    return False
+def _unjudged(
+    back: float | None, end: float, stop: float, last: bool, within: float, hold: float
+) -> str:
+    """Why the run cannot tell whether the span ending at ``end`` recovered (``""``: it can)."""
+    if back is not None:
+        return ""
+    room = within + hold if last else within
+    return "too short" if stop - end < room - 1e-9 else ""
 
 
 def recovery(
@@ -101,41 +110,50 @@ def recovery(
 
     Returns:
         One entry per span: ``span`` ``[start, end]``, ``back_at`` (s, or ``None`` when the
-        errors do not come back before the next span or the run's end), ``after`` (s after
-        the span's end, or ``None``) and ``recovered`` (``True``, ``False``, or ``None`` where
-        the run cannot tell; see the module notes).
+        formation is not back before the next span or the run's end), ``after`` (s after
+        the span's end, or ``None``), ``recovered`` (``True``, ``False``, or ``None`` where
+        the run cannot tell) and, where it cannot, ``reason`` (see the module notes).
     """
     t = np.asarray(times, dtype=float)
     e = np.asarray(errors, dtype=float)
     inside = np.all(np.abs(e) < np.asarray(thresholds, dtype=float)[None, :], axis=1)
+    first_in = float(t[np.argmax(inside)]) if inside.any() else math.inf
     out: list[dict[str, Any]] = []
     ordered = [(float(a), float(b)) for a, b in spans]
     for i, (a, b) in enumerate(ordered):
-        entry: dict[str, Any] = {"span": [a, b], "back_at": None, "after": None}
+        entry: dict[str, Any] = {"span": [round(a, 9), round(b, 9)], "back_at": None}
+        entry["after"] = None
         if len(t) == 0 or b >= t[-1] - 1e-9:
-            entry["recovered"] = None
-            out.append(entry)
+            out.append({**entry, "recovered": None, "reason": "to the end"})
             continue
-        last = i + 1 == len(ordered) or ordered[i + 1][0] > t[-1]
+        if b < first_in:
+            out.append({**entry, "recovered": None, "reason": "approach"})
+            continue
+        last = i + 1 == len(ordered) or ordered[i + 1][0] >= t[-1] - 1e-9
         stop = float(t[-1]) if last else ordered[i + 1][0]
         back = _back_at(t, inside, b, stop, hold, last)
         if back is not None:
             entry["back_at"] = back
             entry["after"] = round(max(back - b, 0.0), 9)  # back >= b to the sample
-        entry["recovered"] = _judged(back, b, stop, float(t[-1]), last, within, hold)
-        out.append(entry)
+        why = _unjudged(back, b, stop, last, within, hold)
+        if why:
+            out.append({**entry, "recovered": None, "reason": why})
+        else:
+            out.append({**entry, "recovered": back is not None and back - b <= within + 1e-9})
     return out
 
 
 def recovery_summary(entries: list[dict[str, Any]]) -> dict[str, Any]:
     """``metrics.json``'s ``recovery`` entry: the spans, and whether every judged one recovered.
 
-    ``recovered`` is ``None`` when no span could be judged.
+    ``judged``: how many spans the run can tell of; ``recovered`` is ``None`` when it can
+    tell of none; ``worst_after``: the latest return of a judged span (s after its end).
     """
-    judged = [x["recovered"] for x in entries if x["recovered"] is not None]
+    judged = [x for x in entries if x["recovered"] is not None]
     return {
         "within_s": RECOVERY_WITHIN,
         "spans": entries,
-        "recovered": all(judged) if judged else None,
-        "worst_after": max((x["after"] for x in entries if x["after"] is not None), default=None),
+        "judged": len(judged),
+        "recovered": all(x["recovered"] for x in judged) if judged else None,
+        "worst_after": max((x["after"] for x in judged if x["after"] is not None), default=None),
     }

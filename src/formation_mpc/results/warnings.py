@@ -25,7 +25,9 @@ The thresholds and why they are where they are:
   whose plans end in it for fewer than half of the steps is not covered by that argument for
   most of its time.
 * Settling: a follower whose errors do not stay inside the thresholds (see
-  :mod:`formation_mpc.results.criteria`) up to the end.
+  :mod:`formation_mpc.results.criteria`) up to the end; not for a run the feasibility check
+  warned of that is back in time after every span it can judge (such a run is judged by its
+  recovery instead, below).
 * Chatter: a robot with more than :data:`CHATTER_LIMIT` (1) step a minute in a sustained
   bang-bang oscillation of its commands (:mod:`formation_mpc.results.chatter`; a smooth run
   scores 0, and the teams' defaults are tuned to keep every shipped scenario at 0): a real
@@ -45,7 +47,7 @@ from numpy.typing import NDArray
 
 from formation_mpc.core.errors import ConfigurationError
 from formation_mpc.results.chatter import chatter_per_minute
-from formation_mpc.results.criteria import RECOVERY_WITHIN, THRESHOLDS
+from formation_mpc.results.criteria import RECOVERY_WITHIN, SETTLE_HOLD, THRESHOLDS
 from formation_mpc.results.record import SimResult
 
 __all__ = [
@@ -326,10 +328,13 @@ def _terminal(result: SimResult) -> list[dict[str, Any]]:
 
 def _settling(result: SimResult) -> list[dict[str, Any]]:
     # imported here: metrics adds these warnings to its own output
-    from formation_mpc.results.metrics import _follower_states, settling_time
+    from formation_mpc.results.metrics import _follower_states, run_recovery, settling_time
 
     if len(result.times) == 0:
         return []
+    recovery = run_recovery(result)
+    if recovery is not None and recovery["recovered"] is True:
+        return []  # a formation warned of is judged by its recovery instead
     try:
         groups = _follower_states(result)
     except ConfigurationError:
@@ -370,14 +375,14 @@ def _recovery(result: SimResult) -> list[dict[str, Any]]:
     how = (
         f"back {first['after']:.1f} s after it"
         if first["after"] is not None
-        else "not back before the next one or the end"
+        else f"not back (for {SETTLE_HOLD:g} s) before the next span or the run's end"
     )
     return [
         {
             "kind": "not_recovered",
             "message": (
                 f"not recovered within {RECOVERY_WITHIN:g} s of {len(late)} of "
-                f"{len(summary['spans'])} warned span(s); the first ends at {end:.1f} s, "
+                f"{summary['judged']} warned span(s) judged; the first ends at {end:.1f} s, "
                 f"{how}"
             ),
             "spans": [x["span"] for x in late],

@@ -338,26 +338,31 @@ class Scenario(Section):
         rows = [(*o.center, o.radius) for o in self.obstacles or ()]
         return np.array(rows, dtype=float).reshape(-1, 3)
 
-    def feasibility_warnings(self) -> list[FeasibilityWarning]:
+    def feasibility_warnings(self, duration: float | None = None) -> list[FeasibilityWarning]:
         """Where the formation cannot be held along the leader's path over the run.
 
-        See :func:`formation_mpc.formations.feasibility.check_feasibility`.
+        Over ``[0, duration]`` (default the scenario's own). See
+        :func:`formation_mpc.formations.feasibility.check_feasibility`.
         """
         return check_feasibility(
-            self.team_graph(), self.build_leader(), self.robot_spec(), self.duration
+            self.team_graph(),
+            self.build_leader(),
+            self.robot_spec(),
+            self.duration if duration is None else duration,
         )
 
-    def warned_spans(self) -> list[list[float]]:
+    def warned_spans(self, duration: float | None = None) -> list[list[float]]:
         """The intervals ``[start, end]`` (s) where a team's slots cannot be held, merged.
 
-        From :meth:`feasibility_warnings`; spans less than
-        :data:`~formation_mpc.results.criteria.WARNED_MERGE` apart are one. Empty for the
-        paper's models and for a team whose formation can be held all along.
+        From :meth:`feasibility_warnings` over ``[0, duration]`` (default the scenario's
+        own); spans less than :data:`~formation_mpc.results.criteria.WARNED_MERGE` apart are
+        one, and times are rounded to the nanosecond. Empty for the paper's models and for
+        a team whose formation can be held all along.
         """
         if not self.is_team:
             return []
-        merged = warned_spans(self.feasibility_warnings(), gap=WARNED_MERGE)
-        return [[a, b] for a, b in merged]
+        merged = warned_spans(self.feasibility_warnings(duration), gap=WARNED_MERGE)
+        return [[round(a, 9), round(b, 9)] for a, b in merged]
 
     def robot_spec(self) -> RobotSpec:
         """The followers' :class:`~formation_mpc.core.robot.RobotSpec`."""

@@ -91,5 +91,6 @@ def _simulate_team_scenario(
         disturbances=build_disturbances(scenario) if disturbances is None else disturbances,
     )
     if len(result.times):
-        result.warned_spans = clip_spans(scenario.warned_spans(), float(result.times[-1]))
+        spans = scenario.warned_spans(scenario.duration if duration is None else duration)
+        result.warned_spans = clip_spans(spans, float(result.times[-1]))
     return result
