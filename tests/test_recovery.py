@@ -232,3 +232,16 @@ def test_a_shorter_run_keeps_the_spans_it_reached() -> None:
     res = simulate(sc, "mpc", duration=round(a + 1.0, 1))  # stops inside the first span
     assert res.warned_spans == [[a, pytest.approx(res.times[-1])]]
     assert compute_metrics(res)["recovery"]["spans"][0]["recovered"] is None
+
+
+def test_an_older_results_folder_without_spans_loads(tmp_path) -> None:
+    write_run(_result([[5.0, 10.0]], [(4.0, 30.0)]), tmp_path)
+    path = tmp_path / "metrics.json"
+    doc = json.loads(path.read_text())
+    del doc["run"]["warned_spans"]  # written before runs kept their spans
+    path.write_text(json.dumps(doc))
+    old = load_result(tmp_path)
+    assert old.warned_spans == []
+    m = compute_metrics(old)
+    assert m["recovery"] is None
+    assert "recovery" not in summary_line(m) and "warned span" not in summary_line(m)
