@@ -14,7 +14,8 @@ written from the documented patterns on the documented leaders (spacing 0.5 m un
 
 Per run: the kinds of feasibility warning (``warned``) and, where there are any, how many
 seconds after each warned span the formation is back inside the thresholds
-(``recovery_after``, ``recovered``: all within 15 s; see ``formation_mpc.results.recovery``),
+(``recovery_after``; ``span_verdicts``, each span's verdict or why the run cannot tell;
+``recovered``: all judged ones within 15 s; see ``formation_mpc.results.recovery``),
 the worst robot's chatter measure
 (steps a minute, ``metrics.json``'s ``chatter_max``) and which robot, the settling time of
 the last link, the closest two robots and the closest centre to an obstacle's edge.
@@ -186,6 +187,11 @@ def run_case(path: str, overrides: dict[str, Any]) -> dict[str, Any]:
         # per warned span: seconds after its end until the formation is back (None: not back
         # before the next span or the end), and whether every judged span is back in 15 s
         "recovery_after": [x["after"] for x in (m["recovery"] or {}).get("spans", [])],
+        # per span True / False, or why the run cannot tell ("approach", "too short", ...)
+        "span_verdicts": [
+            x["recovered"] if x["recovered"] is not None else x.get("reason")
+            for x in (m["recovery"] or {}).get("spans", [])
+        ],
         "recovered": (m["recovery"] or {}).get("recovered"),
         "chatter_max": m.get("chatter_max"),
         "worst_robot": max(chatter, key=chatter.get) if chatter else None,

@@ -167,7 +167,7 @@ def test_metrics_warn_of_a_late_recovery_and_the_record_keeps_the_spans(tmp_path
     assert m["recovery"]["spans"][0]["after"] == pytest.approx(20.0)
     (w,) = [w for w in m["warnings"] if w["kind"] == "not_recovered"]
     assert w["spans"] == [[5.0, 10.0]]
-    assert "not recovered within 15 s of 1 of 1 warned span(s) judged" in w["message"]
+    assert "not recovered within 15 s after the one warned span judged;" in w["message"]
     assert "back 20.0 s after it" in w["message"]
     write_run(late, tmp_path)
     assert load_result(tmp_path).warned_spans == [[5.0, 10.0]]
@@ -178,16 +178,8 @@ def test_metrics_warn_of_a_late_recovery_and_the_record_keeps_the_spans(tmp_path
     soon = compute_metrics(_result([[5.0, 10.0]], [(4.0, 16.0)]))
     assert soon["recovery"]["recovered"] is True
     assert not [w for w in soon["warnings"] if w["kind"] == "not_recovered"]
-    assert "back within 15 s of 1 of 1 warned span (worst 6.0 s)" in summary_line(soon)
+    assert "back within 15 s after 1 warned span (6.0 s)" in summary_line(soon)
     assert not [w for w in soon["warnings"] if w["kind"] == "not_settled"]  # judged by recovery
-    # one that leaves the band again at the end has not settled: a warned run that was
-    # back in time is judged by its recovery, an unwarned one by its settling
-    again = compute_metrics(_result([[5.0, 10.0]], [(4.0, 16.0), (55.0, 61.0)]))
-    assert again["recovery"]["recovered"] is True
-    assert not [w for w in again["warnings"] if w["kind"] == "not_settled"]
-    assert [w["kind"] for w in compute_metrics(_result([], [(55.0, 61.0)]))["warnings"]] == [
-        "not_settled"
-    ]
     assert compute_metrics(_result([], [(4.0, 16.0)]))["recovery"] is None
 
 
@@ -245,3 +237,67 @@ def test_an_older_results_folder_without_spans_loads(tmp_path) -> None:
     m = compute_metrics(old)
     assert m["recovery"] is None
     assert "recovery" not in summary_line(m) and "warned span" not in summary_line(m)
+
+
+def test_the_rule_at_its_boundaries() -> None:
+    t = np.round(np.arange(0.0, 60.0 + 1e-9, 0.2), 9)
+    # back exactly 15 s after the span's end is in time
+    (x,) = recovery(t, _errors(t, [(4.0, 25.0)]), THR, [(5.0, 10.0)])
+    assert x["after"] == pytest.approx(15.0) and x["recovered"] is True
+    (x,) = recovery(t, _errors(t, [(4.0, 25.2)]), THR, [(5.0, 10.0)])
+    assert x["recovered"] is False
+    # a last span 20 s before the run's end, not back: a hold begun in time might not fit
+    (x,) = recovery(t, _errors(t, [(4.0, 61.0)]), THR, [(30.0, 40.0)])
+    assert x["recovered"] is None and x["reason"] == "too short"
+    # 25 s is room enough to tell
+    (x,) = recovery(t, _errors(t, [(4.0, 61.0)]), THR, [(30.0, 35.0)])
+    assert x["recovered"] is False
+    # never inside at all is not an approach: it is not back
+    (x,) = recovery(t, _errors(t, [(0.0, 61.0)]), THR, [(5.0, 10.0)])
+    assert x["recovered"] is False
+    # spans out of order or overlapping are put in order and merged first
+    e = _errors(t, [(4.0, 24.0)])
+    merged = recovery(t, e, THR, [(5.0, 14.0)])
+    assert recovery(t, e, THR, [(9.0, 14.0), (5.0, 10.0)]) == merged
+    assert merged[0]["back_at"] == 24.0
+    # a judged span never back leaves no "worst" return time
+    never, back = recovery(
+        t, _errors(t, [(4.0, 30.0), (30.0, 33.0)]), THR, [(5.0, 10.0), (31.0, 32.0)]
+    )
+    assert never["recovered"] is False and back["recovered"] is True
+    assert recovery_summary([never, back])["worst_after"] is None
+
+
+def test_not_settled_stays_unless_the_run_ended_while_recovering() -> None:
+    def warned_kinds(warned, outside):
+        return [w["kind"] for w in compute_metrics(_result(warned, outside))["warnings"]]
+
+    # back after the span, then off again for good at 30 s, with no warning there
+    assert "not_settled" in warned_kinds([[5.0, 10.0]], [(4.0, 16.0), (30.0, 61.0)])
+    # off at the end, in the 15 s after a span that ends at 50 s: the run could not tell
+    assert "not_settled" not in warned_kinds(
+        [[5.0, 10.0], [45.0, 50.0]], [(4.0, 16.0), (45.0, 61.0)]
+    )
+    # warned only while closing on the slots, then off at the end: judged by settling
+    assert "not_settled" in warned_kinds([[0.0, 2.0]], [(0.0, 20.0), (50.0, 61.0)])
+
+
+def test_the_summary_line_says_what_was_not_judged() -> None:
+    m = compute_metrics(_result([[5.0, 10.0], [52.0, 56.0]], [(4.0, 16.0), (52.0, 61.0)]))
+    assert "back within 15 s after 1 of 2 warned spans (6.0 s); 1 not judged: too short" in (
+        summary_line(m)
+    )
+    m = compute_metrics(_result([[0.0, 2.0]], [(0.0, 20.0)]))
+    assert "recovery not judged: 1 warned span, approach" in summary_line(m)
+
+
+def test_a_run_longer_than_its_scenario_is_checked_over_its_own_time() -> None:
+    from formation_mpc.scenarios.simulation import simulate
+
+    sc = load_scenario("team-wedge-10").replace(
+        **{"leader": LEMNISCATE, "pattern.n": 8, "pattern.spacing": 0.58, "duration": 10.0}
+    )
+    assert sc.warned_spans() == []  # the first backward stretch starts at 15.6 s
+    res = simulate(sc, "mpc", duration=18.0)
+    assert res.warned_spans and res.warned_spans[0][0] == pytest.approx(15.6)
+    assert res.warned_spans[0][1] == pytest.approx(18.0)  # cut at the run's end

@@ -35,7 +35,7 @@ from formation_mpc.results.files import (
     write_run,
 )
 from formation_mpc.results.record import SimResult
-from formation_mpc.results.warnings import CHATTER_LIMIT
+from formation_mpc.results.warnings import CHATTER_LIMIT, rate_text
 from formation_mpc.scenarios import Scenario
 from formation_mpc.scenarios.building import build_controller, build_team_controller
 from formation_mpc.scenarios.simulation import simulate
@@ -478,28 +478,39 @@ def _chatter_part(metrics: dict[str, Any]) -> str | None:
         return "chatter 0"
     if per_robot[worst] > CHATTER_LIMIT:
         return None
-    return f"chatter {per_robot[worst]:.1f} steps/min ({worst})"
+    return f"chatter {rate_text(per_robot[worst])} steps/min ({worst})"
 
 
 def _recovery_part(summary: dict[str, Any] | None) -> str | None:
     """How the formation came back after the warned spans (a late return is a warning).
 
-    ``back within 15 s of 2 of 3 warned spans (worst 6.9 s; 1 not judged)``, or
-    ``recovery not judged (2 warned spans)`` where the run can tell of none.
+    ``back within 15 s after 2 warned spans (worst 6.9 s)``, ``back within 15 s after 1 of
+    2 warned spans (3.9 s); 1 not judged: too short``, or ``recovery not judged: 2 warned
+    spans, too short`` where the run can tell of none.
     """
     if not summary:
         return None
-    spans, judged = len(summary["spans"]), summary["judged"]
+    entries = summary["spans"]
+    spans, judged = len(entries), summary["judged"]
+    reasons = sorted({str(x.get("reason", "")) for x in entries if x["recovered"] is None})
+    why = ", ".join(r for r in reasons if r)
     if summary["recovered"] is None:
-        return f"recovery not judged ({spans} warned span{'s' if spans != 1 else ''})"
+        return f"recovery not judged: {spans} warned span{_plural(spans)}, {why}"
     if summary["recovered"] is not True:
         return None
-    rest = spans - judged
-    unjudged = f"; {rest} not judged" if rest else ""
+    within = f"{summary['within_s']:g}"
+    worst = f"{summary['worst_after']:.1f} s"
+    if judged == spans:
+        worst = f"worst {worst}" if spans > 1 else worst
+        return f"back within {within} s after {spans} warned span{_plural(spans)} ({worst})"
     return (
-        f"back within {summary['within_s']:g} s of {judged} of {spans} warned "
-        f"span{'s' if spans != 1 else ''} (worst {summary['worst_after']:.1f} s{unjudged})"
+        f"back within {within} s after {judged} of {spans} warned spans "
+        f"({'worst ' if judged > 1 else ''}{worst}); {spans - judged} not judged: {why}"
     )
+
+
+def _plural(n: int) -> str:
+    return "" if n == 1 else "s"
 
 
 def _team_summary(followers: dict[str, Any]) -> str:

@@ -22,10 +22,11 @@ The run cannot tell, and the span is not judged (``recovered`` ``None``, with th
 ``reason``), when:
 
 - ``"to the end"``: the span lasts to the run's end;
-- ``"approach"``: the span ends before the formation has first been inside the thresholds,
-  while the robots are still closing on their slots from the start (a warning in the first
+- ``"approach"``: the span ends before the formation is first inside the thresholds, while
+  the robots are still closing on their slots from the start (a warning in the first
   seconds of a run whose starts are off the pattern); the run is then judged by its
-  settling, as one without warnings is;
+  settling, as one without warnings is (a formation never inside at all is judged as not
+  back, where the run went on long enough);
 - ``"too short"``: the formation is not back, and the next span starts less than
   ``RECOVERY_WITHIN`` after it, or the run ends less than ``RECOVERY_WITHIN +
   SETTLE_HOLD`` after it (too soon to see a hold begin in time).
@@ -80,6 +81,19 @@ def _back_at(
     return None
 
 
+def _ordered(spans: Sequence[Sequence[float]], start: float) -> list[tuple[float, float]]:
+    """The spans in order of time, overlapping ones merged, those over before ``start`` gone."""
+    out: list[tuple[float, float]] = []
+    for a, b in sorted((float(a), float(b)) for a, b in spans):
+        if b < start:
+            continue
+        if out and a <= out[-1][1]:
+            out[-1] = (out[-1][0], max(out[-1][1], b))
+        else:
+            out.append((a, b))
+    return out
+
+
 def _unjudged(
     back: float | None, end: float, stop: float, last: bool, within: float, hold: float
 ) -> str:
@@ -104,7 +118,8 @@ def recovery(
         times: ``(K + 1,)`` sample times (s).
         errors: ``(K + 1, nz)`` formation errors.
         thresholds: ``(nz,)`` settling thresholds of the states.
-        spans: The warned spans ``(start, end)`` (s), merged and in order of time.
+        spans: The warned spans ``(start, end)`` (s); they are put in order of time and
+            overlapping ones merged, and those over before the first sample are left out.
         within: Longest time (s) after a span's end to be back.
         hold: How long (s) the errors must stay inside to count as back.
 
@@ -119,14 +134,14 @@ def recovery(
     inside = np.all(np.abs(e) < np.asarray(thresholds, dtype=float)[None, :], axis=1)
     first_in = float(t[np.argmax(inside)]) if inside.any() else math.inf
     out: list[dict[str, Any]] = []
-    ordered = [(float(a), float(b)) for a, b in spans]
+    ordered = _ordered(spans, float(t[0]) if len(t) else 0.0)
     for i, (a, b) in enumerate(ordered):
         entry: dict[str, Any] = {"span": [round(a, 9), round(b, 9)], "back_at": None}
         entry["after"] = None
         if len(t) == 0 or b >= t[-1] - 1e-9:
             out.append({**entry, "recovered": None, "reason": "to the end"})
             continue
-        if b < first_in:
+        if math.isfinite(first_in) and b < first_in:
             out.append({**entry, "recovered": None, "reason": "approach"})
             continue
         last = i + 1 == len(ordered) or ordered[i + 1][0] >= t[-1] - 1e-9
@@ -147,13 +162,15 @@ def recovery_summary(entries: list[dict[str, Any]]) -> dict[str, Any]:
     """``metrics.json``'s ``recovery`` entry: the spans, and whether every judged one recovered.
 
     ``judged``: how many spans the run can tell of; ``recovered`` is ``None`` when it can
-    tell of none; ``worst_after``: the latest return of a judged span (s after its end).
+    tell of none; ``worst_after``: the latest return of a judged span (s after its end),
+    ``None`` when one never came back (or none is judged).
     """
     judged = [x for x in entries if x["recovered"] is not None]
+    never = any(x["after"] is None for x in judged)
     return {
         "within_s": RECOVERY_WITHIN,
         "spans": entries,
         "judged": len(judged),
         "recovered": all(x["recovered"] for x in judged) if judged else None,
-        "worst_after": max((x["after"] for x in judged if x["after"] is not None), default=None),
+        "worst_after": None if never else max((x["after"] for x in judged), default=None),
     }

@@ -25,9 +25,10 @@ The thresholds and why they are where they are:
   whose plans end in it for fewer than half of the steps is not covered by that argument for
   most of its time.
 * Settling: a follower whose errors do not stay inside the thresholds (see
-  :mod:`formation_mpc.results.criteria`) up to the end; not for a run the feasibility check
-  warned of that is back in time after every span it can judge (such a run is judged by its
-  recovery instead, below).
+  :mod:`formation_mpc.results.criteria`) for the last 10 s; except where the feasibility
+  check warned and its last time outside falls in a warned span or in the 15 s allowed to
+  recover from one (the run ended before it could tell; the recovery, below, judges the
+  spans it can).
 * Chatter: a robot with more than :data:`CHATTER_LIMIT` (1) step a minute in a sustained
   bang-bang oscillation of its commands (:mod:`formation_mpc.results.chatter`; a smooth run
   scores 0, and the teams' defaults are tuned to keep every shipped scenario at 0): a real
@@ -47,7 +48,7 @@ from numpy.typing import NDArray
 
 from formation_mpc.core.errors import ConfigurationError
 from formation_mpc.results.chatter import chatter_per_minute
-from formation_mpc.results.criteria import RECOVERY_WITHIN, SETTLE_HOLD, THRESHOLDS
+from formation_mpc.results.criteria import RECOVERY_WITHIN, THRESHOLDS
 from formation_mpc.results.record import SimResult
 
 __all__ = [
@@ -57,6 +58,7 @@ __all__ = [
     "SATURATION_HOLD",
     "TERMINAL_SHARE",
     "closest_pair",
+    "rate_text",
     "run_warnings",
     "warning_line",
 ]
@@ -295,7 +297,7 @@ def _chatter(result: SimResult) -> list[dict[str, Any]]:
     )
     if not over:
         return []
-    shown = ", ".join(f"{name} {rate:.1f}" for rate, name in over[:4])
+    shown = ", ".join(f"{name} {rate_text(rate)}" for rate, name in over[:4])
     more = f" and {len(over) - 4} more" if len(over) > 4 else ""
     return [
         {
@@ -328,17 +330,17 @@ def _terminal(result: SimResult) -> list[dict[str, Any]]:
 
 def _settling(result: SimResult) -> list[dict[str, Any]]:
     # imported here: metrics adds these warnings to its own output
-    from formation_mpc.results.metrics import _follower_states, run_recovery, settling_time
+    from formation_mpc.results.metrics import _follower_states, settling_time
+    from formation_mpc.results.recovery import clip_spans
 
     if len(result.times) == 0:
         return []
-    recovery = run_recovery(result)
-    if recovery is not None and recovery["recovered"] is True:
-        return []  # a formation warned of is judged by its recovery instead
     try:
         groups = _follower_states(result)
     except ConfigurationError:
         return []
+    end = float(result.times[-1])
+    excuses = [(a, b + RECOVERY_WITHIN) for a, b in clip_spans(result.warned_spans, end)]
     stuck = []
     for f, idx in enumerate(groups):
         if not idx:
@@ -346,8 +348,17 @@ def _settling(result: SimResult) -> list[dict[str, Any]]:
         thr = np.array(
             [THRESHOLDS[1] if result.angle_states[i] else THRESHOLDS[0] for i in idx], float
         )
-        if settling_time(result.times, result.errors[:, list(idx)], thr) is None:
-            stuck.append(result.follower_names[f])
+        e = result.errors[:, list(idx)]
+        if settling_time(result.times, e, thr) is not None:
+            continue
+        # Off at the end, or back too late to have held: excused where its last time
+        # outside falls in a warned span or the time allowed to recover from one, as the
+        # run ended before it could tell (see the recovery warning).
+        outside = np.flatnonzero(~np.all(np.abs(e) < thr[None, :], axis=1))
+        last_out = float(result.times[outside[-1]]) if outside.size else end
+        if any(a - 1e-9 <= last_out <= b + 1e-9 for a, b in excuses):
+            continue
+        stuck.append(result.follower_names[f])
     if not stuck:
         return []
     shown = ", ".join(stuck[:4]) + (f" and {len(stuck) - 4} more" if len(stuck) > 4 else "")
@@ -358,6 +369,19 @@ def _settling(result: SimResult) -> list[dict[str, Any]]:
             "robots": stuck,
         }
     ]
+
+
+def _which(late: int, judged: int) -> str:
+    """``the one warned span judged``, ``2 of 3 warned spans judged``."""
+    if judged == 1:
+        return "the one warned span judged"
+    return f"{late} of {judged} warned spans judged"
+
+
+def rate_text(per_minute: float) -> str:
+    """A chatter measure as messages write it: to 0.01, at least one decimal (``1.03``, ``4.5``)."""
+    text = f"{per_minute:.2f}".rstrip("0")
+    return text + "0" if text.endswith(".") else text
 
 
 def _recovery(result: SimResult) -> list[dict[str, Any]]:
@@ -375,15 +399,16 @@ def _recovery(result: SimResult) -> list[dict[str, Any]]:
     how = (
         f"back {first['after']:.1f} s after it"
         if first["after"] is not None
-        else f"not back (for {SETTLE_HOLD:g} s) before the next span or the run's end"
+        else "not back before the next span or the run's end"
     )
+    total, judged = len(summary["spans"]), summary["judged"]
     return [
         {
             "kind": "not_recovered",
             "message": (
-                f"not recovered within {RECOVERY_WITHIN:g} s of {len(late)} of "
-                f"{summary['judged']} warned span(s) judged; the first ends at {end:.1f} s, "
-                f"{how}"
+                f"not recovered within {RECOVERY_WITHIN:g} s after {_which(len(late), judged)}"
+                f"{f' ({total} in all)' if total != judged else ''}; the first ends at "
+                f"{end:.1f} s, {how}"
             ),
             "spans": [x["span"] for x in late],
         }
