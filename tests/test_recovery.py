@@ -179,7 +179,7 @@ def test_metrics_warn_of_a_late_recovery_and_the_record_keeps_the_spans(tmp_path
     assert soon["recovery"]["recovered"] is True
     assert not [w for w in soon["warnings"] if w["kind"] == "not_recovered"]
     assert "back within 15 s after 1 warned span (6.0 s)" in summary_line(soon)
-    assert not [w for w in soon["warnings"] if w["kind"] == "not_settled"]  # judged by recovery
+    assert not soon["warnings"]
     assert compute_metrics(_result([], [(4.0, 16.0)]))["recovery"] is None
 
 
@@ -268,18 +268,17 @@ def test_the_rule_at_its_boundaries() -> None:
     assert recovery_summary([never, back])["worst_after"] is None
 
 
-def test_not_settled_stays_unless_the_run_ended_while_recovering() -> None:
+def test_a_follower_off_at_the_end_is_not_settled_warned_or_not() -> None:
     def warned_kinds(warned, outside):
         return [w["kind"] for w in compute_metrics(_result(warned, outside))["warnings"]]
 
     # back after the span, then off again for good at 30 s, with no warning there
     assert "not_settled" in warned_kinds([[5.0, 10.0]], [(4.0, 16.0), (30.0, 61.0)])
-    # off at the end, in the 15 s after a span that ends at 50 s: the run could not tell
-    assert "not_settled" not in warned_kinds(
-        [[5.0, 10.0], [45.0, 50.0]], [(4.0, 16.0), (45.0, 61.0)]
-    )
-    # warned only while closing on the slots, then off at the end: judged by settling
-    assert "not_settled" in warned_kinds([[0.0, 2.0]], [(0.0, 20.0), (50.0, 61.0)])
+    # off at the end, 10 s after a span: the recovery cannot tell, the settling can
+    late = warned_kinds([[5.0, 10.0], [45.0, 50.0]], [(4.0, 16.0), (45.0, 61.0)])
+    assert "not_settled" in late and "not_recovered" not in late
+    # back in time and settled: neither
+    assert warned_kinds([[5.0, 10.0]], [(4.0, 16.0)]) == []
 
 
 def test_the_summary_line_says_what_was_not_judged() -> None:

@@ -25,10 +25,11 @@ The thresholds and why they are where they are:
   whose plans end in it for fewer than half of the steps is not covered by that argument for
   most of its time.
 * Settling: a follower whose errors do not stay inside the thresholds (see
-  :mod:`formation_mpc.results.criteria`) for the last 10 s; except where the feasibility
-  check warned and its last time outside falls in a warned span or in the 15 s allowed to
-  recover from one (the run ended before it could tell; the recovery, below, judges the
-  spans it can).
+  :mod:`formation_mpc.results.criteria`) for the last 10 s. Where the feasibility check
+  warned, the formation is judged by its recovery (below) rather than by settling, but a
+  follower off at the end is still named here: a run that ends soon after a warned span
+  cannot tell whether it would have come back, and one that does not must not pass
+  unseen.
 * Chatter: a robot with more than :data:`CHATTER_LIMIT` (1) step a minute in a sustained
   bang-bang oscillation of its commands (:mod:`formation_mpc.results.chatter`; a smooth run
   scores 0, and the teams' defaults are tuned to keep every shipped scenario at 0): a real
@@ -331,7 +332,6 @@ def _terminal(result: SimResult) -> list[dict[str, Any]]:
 def _settling(result: SimResult) -> list[dict[str, Any]]:
     # imported here: metrics adds these warnings to its own output
     from formation_mpc.results.metrics import _follower_states, settling_time
-    from formation_mpc.results.recovery import clip_spans
 
     if len(result.times) == 0:
         return []
@@ -339,8 +339,6 @@ def _settling(result: SimResult) -> list[dict[str, Any]]:
         groups = _follower_states(result)
     except ConfigurationError:
         return []
-    end = float(result.times[-1])
-    excuses = [(a, b + RECOVERY_WITHIN) for a, b in clip_spans(result.warned_spans, end)]
     stuck = []
     for f, idx in enumerate(groups):
         if not idx:
@@ -348,15 +346,7 @@ def _settling(result: SimResult) -> list[dict[str, Any]]:
         thr = np.array(
             [THRESHOLDS[1] if result.angle_states[i] else THRESHOLDS[0] for i in idx], float
         )
-        e = result.errors[:, list(idx)]
-        if settling_time(result.times, e, thr) is not None:
-            continue
-        # Off at the end, or back too late to have held: excused where its last time
-        # outside falls in a warned span or the time allowed to recover from one, as the
-        # run ended before it could tell (see the recovery warning).
-        outside = np.flatnonzero(~np.all(np.abs(e) < thr[None, :], axis=1))
-        last_out = float(result.times[outside[-1]]) if outside.size else end
-        if any(a - 1e-9 <= last_out <= b + 1e-9 for a, b in excuses):
+        if settling_time(result.times, result.errors[:, list(idx)], thr) is not None:
             continue
         stuck.append(result.follower_names[f])
     if not stuck:
