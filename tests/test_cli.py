@@ -177,6 +177,21 @@ def test_team_pattern_that_cannot_turn_is_warned(tmp_path, capsys):
     err = capsys.readouterr().err
     assert "f10 would need v = " in err and "> v_max" in err  # the outer robot
     assert "drive backwards" in err  # an inner one
+    assert "at t = 0 s (over 0-20 s)" in err  # a steady turn: all along
+
+
+def test_a_warning_names_every_interval_it_holds_in(tmp_path, capsys):
+    f = tmp_path / "lemniscate.yaml"
+    f.write_text(
+        "name: lemniscate-wedge\nmodel: team\nduration: 60\n"
+        "robot: {d: 0.1, v_max: 0.8, w_max: pi/2}\n"
+        "leader: {path: lemniscate, center: [0, 0], size: 4.0, rate: 0.05, phase: 0}\n"
+        "pattern: {type: wedge, n: 8, spacing: 0.58, start_offset: [-0.8, 0]}\n"
+        "mpc: {horizon: 2.0, step: 0.2, P: [0.5, 0.5], S: [1, 1], K: [0.8, 0.8]}\n"
+    )
+    assert main(["validate", str(f)]) == 0
+    (line,) = [ln for ln in capsys.readouterr().err.splitlines() if "backwards" in ln]
+    assert line.endswith(" (over 15.6-20.5 s and 42.35-47.25 s)")
 
 
 @pytest.mark.parametrize(

@@ -74,8 +74,25 @@ def _warn_feasibility(sc: Scenario, source: str) -> int:
         return 0
     warnings = sc.feasibility_warnings()
     for w in warnings:
-        print(f"warning: {source}: {w.message}", file=sys.stderr)
+        print(f"warning: {source}: {w.message}{_spans_note(w.spans)}", file=sys.stderr)
     return len(warnings)
+
+
+def _spans_note(spans: tuple[tuple[float, float], ...]) -> str:
+    """``" (over 15.6-20.5 s and 42.35-47.25 s)"``: every interval a warning holds in.
+
+    Nothing for a warning of a single instant (its message names the time).
+    """
+    if not spans or (len(spans) == 1 and spans[0][0] == spans[0][1]):
+        return ""
+    parts = [f"{a:.4g} s" if a == b else f"{a:.4g}-{b:.4g} s" for a, b in spans]
+    if len(parts) > 4:
+        text = ", ".join(parts[:4]) + f" and {len(parts) - 4} more"
+    elif len(parts) == 1:
+        text = parts[0]
+    else:
+        text = ", ".join(parts[:-1]) + " and " + parts[-1]
+    return f" (over {text})"
 
 
 def _cmd_list(args: argparse.Namespace) -> int:
