@@ -49,7 +49,7 @@ is reported as a :class:`FeasibilityWarning`, with every interval in which it br
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 
 import numpy as np
@@ -62,7 +62,13 @@ from formation_mpc.formations.graph import LEADER, FormationGraph, Link
 from formation_mpc.formations.patterns import LL_SINGULARITY, choose_side, circle_points
 from formation_mpc.leaders.base import Leader
 
-__all__ = ["SAMPLE_STEP", "FeasibilityWarning", "check_feasibility", "warned_spans"]
+__all__ = [
+    "SAMPLE_STEP",
+    "FeasibilityWarning",
+    "check_feasibility",
+    "merge_spans",
+    "warned_spans",
+]
 
 #: Default time between samples of the leader's path (s).
 SAMPLE_STEP = 0.05
@@ -136,9 +142,15 @@ def warned_spans(warnings: list[FeasibilityWarning], gap: float = 0.0) -> list[t
 
     Intervals less than ``gap`` seconds apart (and overlapping ones) are merged into one.
     """
-    spans = sorted(s for w in warnings for s in w.spans)
+    return merge_spans([s for w in warnings for s in w.spans], gap)
+
+
+def merge_spans(
+    spans: Iterable[tuple[float, float]] | Iterable[list[float]], gap: float = 0.0
+) -> list[tuple[float, float]]:
+    """Intervals ``(start, end)`` in order of time, those less than ``gap`` apart merged."""
     merged: list[tuple[float, float]] = []
-    for a, b in spans:
+    for a, b in sorted((float(a), float(b)) for a, b in spans):
         if merged and a - merged[-1][1] <= gap + 1e-9:  # sample times carry rounding
             merged[-1] = (merged[-1][0], max(merged[-1][1], b))
         else:

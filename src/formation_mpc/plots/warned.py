@@ -27,17 +27,13 @@ WARNED: Mapping[str, Any] = MappingProxyType(
 WARNED_LABEL = "feasibility check: slots out of reach"
 
 
-def draw_warned_spans(axes: Sequence[Axes], spans: Sequence[Sequence[float]]) -> int:
-    """Shade each span ``[start, end]`` (s) on every panel of ``axes``; return how many.
+def draw_warned_spans(axes: Sequence[Axes], spans: Sequence[Sequence[float]]) -> None:
+    """Shade each span ``[start, end]`` (s) on every panel of ``axes``.
 
     A span of a single sample (start = end) is widened to a visible sliver of the axis.
     """
-    count = 0
     for span in spans:
         a, b = float(span[0]), float(span[1])
         for ax in axes:
             lo, hi = ax.get_xlim()
-            sliver = 0.002 * (hi - lo)
-            ax.axvspan(a, max(b, a + sliver), gid="warned", **WARNED)
-        count += 1
-    return count
+            ax.axvspan(a, max(b, a + 0.002 * (hi - lo)), gid="warned", **WARNED)

@@ -41,6 +41,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from formation_mpc.formations.feasibility import merge_spans
 from formation_mpc.results.criteria import RECOVERY_WITHIN, SETTLE_HOLD
 
 __all__ = ["clip_spans", "recovery", "recovery_summary"]
@@ -71,27 +72,22 @@ def _back_at(
     """
     before = times <= stop + 1e-9 if last else times < stop - 1e-9
     idx = np.flatnonzero((times >= start - 1e-9) & before)
-    for k in idx:
-        t0 = float(times[k])
-        if last and t0 + hold > stop + 1e-9:
-            return None  # no hold starting here fits into the run
-        seg = idx[(times[idx] >= t0) & (times[idx] <= t0 + hold + 1e-9)]
-        if inside[seg].all():
-            return round(t0, 9)
-    return None
+    if not idx.size:
+        return None
+    tw = times[idx]
+    # samples outside before each position of the window, and where each hold ends in it
+    out = np.concatenate([[0], np.cumsum(~inside[idx])])
+    ends = np.searchsorted(tw, tw + hold + 1e-9, side="right")
+    ok = out[ends] - out[:-1] == 0
+    if last:
+        ok &= tw + hold <= stop + 1e-9  # the whole hold must fit into the run
+    first = np.flatnonzero(ok)
+    return round(float(tw[first[0]]), 9) if first.size else None
 
 
 def _ordered(spans: Sequence[Sequence[float]], start: float) -> list[tuple[float, float]]:
     """The spans in order of time, overlapping ones merged, those over before ``start`` gone."""
-    out: list[tuple[float, float]] = []
-    for a, b in sorted((float(a), float(b)) for a, b in spans):
-        if b < start:
-            continue
-        if out and a <= out[-1][1]:
-            out[-1] = (out[-1][0], max(out[-1][1], b))
-        else:
-            out.append((a, b))
-    return out
+    return merge_spans([(s[0], s[1]) for s in spans if s[1] >= start])
 
 
 def _unjudged(
@@ -136,8 +132,7 @@ def recovery(
     out: list[dict[str, Any]] = []
     ordered = _ordered(spans, float(t[0]) if len(t) else 0.0)
     for i, (a, b) in enumerate(ordered):
-        entry: dict[str, Any] = {"span": [round(a, 9), round(b, 9)], "back_at": None}
-        entry["after"] = None
+        entry: dict[str, Any] = {"span": [round(a, 9), round(b, 9)], "back_at": None, "after": None}
         if len(t) == 0 or b >= t[-1] - 1e-9:
             out.append({**entry, "recovered": None, "reason": "to the end"})
             continue

@@ -88,9 +88,8 @@ def run_warnings(result: SimResult) -> list[dict[str, Any]]:
     Returns:
         One mapping per problem: ``kind`` (``fallbacks``, ``safety_radius``, ``obstacle``,
         ``saturation``, ``chatter``, ``terminal_region``, ``not_settled``, ``not_recovered``),
-        ``message``
-        and the details of its kind (``time``, ``robots``, ``distance``, ``share``, ...),
-        all plain JSON values.
+        ``message`` and the details of its kind (``time``, ``robots``, ``distance``,
+        ``share``, ...), all plain JSON values.
     """
     out: list[dict[str, Any]] = []
     checks = (
@@ -346,9 +345,8 @@ def _settling(result: SimResult) -> list[dict[str, Any]]:
         thr = np.array(
             [THRESHOLDS[1] if result.angle_states[i] else THRESHOLDS[0] for i in idx], float
         )
-        if settling_time(result.times, result.errors[:, list(idx)], thr) is not None:
-            continue
-        stuck.append(result.follower_names[f])
+        if settling_time(result.times, result.errors[:, list(idx)], thr) is None:
+            stuck.append(result.follower_names[f])
     if not stuck:
         return []
     shown = ", ".join(stuck[:4]) + (f" and {len(stuck) - 4} more" if len(stuck) > 4 else "")
