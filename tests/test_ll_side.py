@@ -156,3 +156,86 @@ def test_a_follower_put_on_the_mirror_image_of_its_slot_returns_to_its_side(qp):
     assert moved[-1] == pytest.approx(-0.3, abs=1e-3)  # back at its slot behind, to 1 mm
     stays = run(start_ahead=True, moved_at=-1)
     assert stays[-1] == pytest.approx(0.3, abs=1e-3)
+
+
+def _steady_track(c, t, gap=0.8):
+    ts = c.preview_times(t)
+    a = np.column_stack([SPEED * ts, np.full_like(ts, gap / 2), 0 * ts])
+    b = np.column_stack([SPEED * ts, np.full_like(ts, -gap / 2), 0 * ts])
+    inputs = np.tile([SPEED, 0.0, SPEED, 0.0], (len(ts), 1))
+    return LeaderTrack(times=ts, poses=np.hstack([a, b]), inputs=inputs)
+
+
+def _ahead_at_end(side, start_x, steps=100):
+    """Where the hand point ends along the drive, against the pair (ahead of a-b: > 0)."""
+    c = FormationMPC(
+        DistanceDistanceModel(ROBOT.d, (0.5, 0.5)), ROBOT, MPCSettings(), compile=False, side=side
+    )
+    pose = np.array([[start_x, 0.0, 0.0]])
+    for k in range(steps):
+        u, _ = c.step_with_track(pose, _steady_track(c, 0.2 * k))
+        pose = arc_step(pose, u, 0.2)
+    return pose[0, 0] + ROBOT.d * np.cos(pose[0, 2]) - SPEED * 0.2 * steps
+
+
+def test_a_given_side_brings_a_follower_started_at_the_mirror_image_to_its_slot():
+    # a at y = +0.4, b at y = -0.4: the line a -> b points along -y, so "right" of it is
+    # behind the pair. Started 0.2 m ahead of the pair (nearer the mirror image, 0.3 m
+    # ahead), the follower told its side (-1, right) ends at its slot 0.3 m behind, to 1 mm;
+    # told nothing (0) it keeps the side it started on, the mirror image.
+    assert _ahead_at_end(-1, 0.1) == pytest.approx(-0.3, abs=1e-3)
+    assert _ahead_at_end(0, 0.1) == pytest.approx(0.3, abs=1e-3)
+
+
+def test_the_side_must_be_minus_one_zero_or_one():
+    from formation_mpc.core.errors import ConfigurationError
+
+    with pytest.raises(ConfigurationError, match="side"):
+        FormationMPC(
+            DistanceDistanceModel(ROBOT.d, (0.5, 0.5)), ROBOT, MPCSettings(), compile=False, side=2
+        )
+
+
+def test_slot_sides_are_those_of_the_slots_behind():
+    from formation_mpc.formations.graph import FormationGraph
+    from formation_mpc.formations.patterns import make_pattern, pattern_slots, slot_sides
+
+    graph = FormationGraph(tuple(make_pattern("diamond", 6, 0.5, ROBOT.d)))
+    sides = slot_sides(graph, ROBOT.d)
+    assert set(sides) == {lk.follower for lk in graph.links if lk.kind == "l-l"} == {"f3", "f6"}
+    slots = dict(zip(graph.names, pattern_slots(graph, (0.0, 0.0, 0.0), ROBOT.d), strict=True))
+    for name, side in sides.items():
+        a, b = (slots[r][:2] for r in graph.link(name).refs)
+        hand = slots[name][:2] + np.array([ROBOT.d, 0.0])
+        cross = (b - a)[0] * (hand - a)[1] - (b - a)[1] * (hand - a)[0]
+        assert np.sign(cross) == side
+        assert hand[0] < min(a[0], b[0])  # the slot behind its refs
+
+
+def test_a_jittered_diamond_ends_in_the_slot_behind_not_its_mirror_image(tmp_path):
+    # Jitter of 0.3 m starts f3 (the back robot) ahead of the line between f1 and f2 with
+    # this seed; it used to keep that side and settle in the mirror image of its slot,
+    # 0.3 m behind the leader in front of f1 and f2, "settled" by its two distances.
+    from formation_mpc.scenarios import load_scenario
+    from formation_mpc.scenarios.building import build_team_controller
+    from formation_mpc.scenarios.simulation import simulate
+
+    path = tmp_path / "jitter.yaml"
+    path.write_text(
+        "name: jitter\nmodel: team\nduration: 20\n"
+        "robot: {d: 0.1, v_max: 0.8, w_max: pi/2}\n"
+        "leader: {path: line, start: [0, 0], heading: 0, speed: 0.25}\n"
+        "pattern: {type: diamond, n: 3, spacing: 0.6, start_offset: [-1, 0], jitter: 0.3, "
+        "seed: 2}\nsafety_radius: 0.3\n"
+        "mpc: {horizon: 2.0, step: 0.2, P: [0.5, 0.5], S: [1, 1], K: [0.8, 0.8]}\n"
+    )
+    sc = load_scenario(path)
+    f1, f2, f3 = sc.initial_poses[:3]
+    assert f3[0] > min(f1[0], f2[0])  # f3 starts ahead of its refs' line
+    res = simulate(sc, build_team_controller(sc))
+    end = res.follower_poses[-1]
+    lead = res.leader_poses[-1]
+    # In the leader's frame (heading 0) the slot is 0.95 m behind it, on its axis; the mirror
+    # image 0.3 m behind. 1 cm: the settling threshold of metrics.json is 2 cm.
+    assert end[2, 0] - lead[0] == pytest.approx(-0.949, abs=0.01)
+    assert end[2, 1] - lead[1] == pytest.approx(0.0, abs=0.01)

@@ -43,6 +43,7 @@ from formation_mpc.core.errors import ConfigurationError
 from formation_mpc.core.robot import RobotSpec
 from formation_mpc.formations import DistanceDistanceModel, LPsiModel
 from formation_mpc.formations.graph import LEADER, FormationGraph
+from formation_mpc.formations.patterns import slot_sides
 from formation_mpc.leaders.base import LeaderTrack
 from formation_mpc.mpc import Avoidance, FormationMPC, MPCProblem, MPCSettings
 from formation_mpc.mpc.batch import step_many
@@ -279,6 +280,8 @@ class TeamMPC:
         )
         shared: dict[str, MPCProblem] = {}
         steps: dict[str, dict[Any, Any]] = {}
+        # Each l-l follower holds its slot's side of its refs' line, wherever it starts.
+        sides = slot_sides(graph, robot.d)
         self.controllers: dict[str, FormationMPC] = {}
         for lk in graph.links:
             if lk.follower not in self.followers:
@@ -295,7 +298,7 @@ class TeamMPC:
             # calls), with the fused step of its kind shared (see control.solvers).
             solver = follower_solver(prob, steps.setdefault(lk.kind, {}))
             self.controllers[lk.follower] = FormationMPC(
-                model, robot, settings, solver=solver, problem=prob
+                model, robot, settings, solver=solver, problem=prob, side=sides.get(lk.follower, 0)
             )
         self.problems = dict(shared)
         self._links = {lk.follower: lk for lk in graph.links}

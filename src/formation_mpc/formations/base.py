@@ -127,7 +127,7 @@ class FormationModel(ABC):
     #: Which formation states are angles (rad); the others are distances (m).
     angle_states: tuple[bool, ...] = ()
     #: A model whose pattern holds two mirror-image slots (a two-distance link) keeps its
-    #: follower this far (m) on the side of the reference line it started on (see
+    #: follower this far (m) on its slot's side of the reference line (see
     #: :meth:`side_offset`, ``MPCProblem.side_held``); 0: no such term.
     side_margin: float = 0.0
     #: The weight of that term (per m^2 s).

@@ -22,8 +22,10 @@ singular and the distances no longer say on which side the follower belongs. Lef
 distances alone, the follower then sits on the line and its speed goes bang-bang as each
 plan tips it to one side or the other (measured: ``v`` between 0 and 0.55 m/s from step to
 step, the hand point crossing the line four times in 1 s). So the problem keeps it
-:attr:`~DistanceDistanceModel.side_margin` on the side it started on (the controller's first
-step records it; see :meth:`~formation_mpc.mpc.problem.MPCProblem.side_held`),
+:attr:`~DistanceDistanceModel.side_margin` on its slot's side (in a team, the side of the
+slot behind, :func:`~formation_mpc.formations.patterns.slot_sides`, wherever it starts;
+a controller given no side records the one it starts on; see
+:meth:`~formation_mpc.mpc.problem.MPCProblem.side_held`),
 with a soft penalty like the avoidance terms' (weight
 :attr:`~DistanceDistanceModel.side_weight`), only where the slots are about to merge or
 have (:meth:`~DistanceDistanceModel.side_gate`: the refs within

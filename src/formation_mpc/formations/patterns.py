@@ -58,6 +58,7 @@ __all__ = [
     "ll_problem",
     "make_pattern",
     "pattern_slots",
+    "slot_sides",
 ]
 
 #: Names of the patterns :func:`make_pattern` builds.
@@ -276,3 +277,41 @@ def pattern_slots(
             hand = left if choose_side(left, right, th) > 0 else right
         centres[name] = hand - d * e
     return np.array([[*centres[n], th] for n in graph.names], dtype=float).reshape(-1, 3)
+
+
+def slot_sides(links: Sequence[Link] | FormationGraph, d: float) -> dict[str, int]:
+    """The side of its refs' line each l-l link's slot is on: ``+1`` left, ``-1`` right.
+
+    The side :func:`pattern_slots` places the follower on (the intersection behind), seen
+    along the line from ref ``a``'s centre to ref ``b``'s. A follower whose two distances are
+    met on either side keeps this one (see
+    :attr:`~formation_mpc.mpc.controller.FormationMPC.side`), so that one started nearer the
+    mirror image of its slot still goes to its slot.
+
+    Args:
+        links: The links (or a :class:`~formation_mpc.team.FormationGraph`).
+        d: Hand-point offset (m).
+
+    Returns:
+        The l-l links' followers and their sides; empty when the slots cannot be placed
+        (:func:`pattern_slots` raises), and without a follower whose slot's hand point is
+        within ``1e-9`` m of its refs' line.
+    """
+    graph = _graph(links)
+    try:
+        slots = pattern_slots(graph, (0.0, 0.0, 0.0), d)
+    except ConfigurationError:
+        return {}
+    centres = {LEADER: np.zeros(2)} | {n: slots[i, :2] for i, n in enumerate(graph.names)}
+    sides: dict[str, int] = {}
+    for name in graph.names:
+        lk = graph.link(name)
+        if lk.kind != "l-l":
+            continue
+        a, b = centres[lk.refs[0]], centres[lk.refs[1]]
+        hand = centres[name] + np.array([d, 0.0])  # every slot heads as the leader, along +x
+        ex, ey = b - a
+        offset = ex * (hand[1] - a[1]) - ey * (hand[0] - a[0])
+        if abs(offset) > 1e-9:
+            sides[name] = 1 if offset > 0 else -1
+    return sides

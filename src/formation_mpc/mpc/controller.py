@@ -206,6 +206,10 @@ class FormationMPC:
             which holds ``z = 0`` where the paper's law stops the robot and lets the leader
             carry the state out of the terminal region. The paper's algorithm is
             ``"paper"``.
+        side: For a model with mirror-image slots (a team's l-l link, whose two distances
+            are met on either side of its refs' line): the side its slot is on, +1 left,
+            -1 right (:func:`~formation_mpc.formations.patterns.slot_sides`), or 0
+            (default): the side the follower is on at its first step.
 
     Raises:
         ConfigurationError: ``guess_law`` is neither, or a shared ``problem`` does not fit.
@@ -223,7 +227,14 @@ class FormationMPC:
         avoidance: Avoidance | None = None,
         problem: MPCProblem | None = None,
         guess_law: str | None = None,
+        side: int = 0,
     ) -> None:
+        if side not in (-1, 0, 1):
+            raise ConfigurationError("side", f"must be -1, 0 or 1, got {side!r}")
+        #: For a model with mirror-image slots (a team's l-l link): the side of its refs'
+        #: line the follower holds, +1 left, -1 right, or 0 (default): the side it is on at
+        #: its first step (see ``MPCProblem.side_held``).
+        self.side = side
         if guess_law is not None and guess_law != settings.guess_law:
             if guess_law not in GUESS_LAWS:
                 raise ConfigurationError(
@@ -294,7 +305,7 @@ class FormationMPC:
         """Forget the warm start: the next guess is zero input (the paper's first guess)."""
         self._guess = np.zeros(self.problem.n_u)
         self._has_previous = False
-        self._side_start = 0.0
+        self._side_start = float(self.side)
         #: The plan applied at the last step, ``(N, nf, 2)`` (zeros before the first step).
         self.last_plan = np.zeros((self.problem.N, self.model.n_followers, 2))
         #: That plan shifted by one interval, the last filled with the feed-forward law
@@ -421,8 +432,8 @@ class FormationMPC:
             side_start=self._side_start,
         )
         if self._side_start == 0.0 and self.problem.has_side and np.all(np.isfinite(p)):
-            # The side of its refs' line the follower starts on, held from now on (see
-            # MPCProblem.side_held): the pattern's, for a team started in its slots.
+            # No side given (self.side): the side of its refs' line the follower starts on,
+            # held from now on (see MPCProblem.side_held).
             self._side_start = float(self.problem.numeric("side_fn")(p)[0][0])
         return p
 

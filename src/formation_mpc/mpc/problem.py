@@ -490,8 +490,8 @@ class MPCProblem:
             last_command: The command applied over the last step, ``(n_followers, 2)``
                 (for ``rate_weight``; default zero).
             side_start: For a model with a side-keeping term: the side of its refs' line
-                the follower started on (+1 left, -1 right; see :meth:`side_held`), or 0
-                (default: the side it is on now).
+                the follower holds (+1 left, -1 right: its slot's, or the one it started
+                on; see :meth:`side_held`), or 0 (default: the side it is on now).
         """
         des = self.model.desired if desired is None else np.asarray(desired, dtype=float)
         nr, nq = self.model.n_refs, 2 * self.N + 1
@@ -602,7 +602,7 @@ class MPCProblem:
         node_z = [z0]
         first_interval: list[ca.SX] = []  # z at the start, middle and end of the first interval
         residuals.append(np.sqrt(simpson[0]) * sqrtP * z0)
-        # The side of the reference line the follower started on, which the plan keeps (a
+        # The side of the reference line the follower holds, which the plan keeps (a
         # model with mirror-image slots; see FormationModel.side_margin and side_held).
         side = wrong = None
         if self.has_side:
@@ -870,10 +870,11 @@ class MPCProblem:
     def side_held(self, leader: Any, poses: Any, start: Any) -> tuple[Any, Any]:
         """The side of the reference line the follower keeps, and whether it is on the other.
 
-        The side (+1 left, -1 right) is the one it started on (``start``, the parameter
-        :meth:`pack` takes as ``side_start``: the pattern's side, for a team started in its
-        slots), or where that is 0 the side it is on at the start of the horizon
-        (:meth:`FormationModel.side_offset`); a follower exactly on the line (or refs at
+        The side (+1 left, -1 right) is ``start``, the parameter :meth:`pack` takes as
+        ``side_start``: in a team, its slot's side
+        (:func:`~formation_mpc.formations.patterns.slot_sides`), else the side it started
+        on (:attr:`FormationMPC.side`); or where that is 0 the side it is on at the start
+        of the horizon (:meth:`FormationModel.side_offset`); a follower exactly on the line (or refs at
         one point) keeps the left, so that the term always has a side to hold.
 
         The second value is 1 where the follower is more than the margin onto the other
