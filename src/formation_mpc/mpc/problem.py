@@ -874,8 +874,8 @@ class MPCProblem:
         ``side_start``: in a team, its slot's side
         (:func:`~formation_mpc.formations.patterns.slot_sides`), else the side it started
         on (:attr:`FormationMPC.side`); or where that is 0 the side it is on at the start
-        of the horizon (:meth:`FormationModel.side_offset`); a follower exactly on the line (or refs at
-        one point) keeps the left, so that the term always has a side to hold.
+        of the horizon (:meth:`FormationModel.side_offset`); a follower exactly on the line
+        (or refs at one point) keeps the left, so that the term always has a side to hold.
 
         The second value is 1 where the follower is more than the margin onto the other
         side than it started on: there the two distances hold it at the mirror image of its
