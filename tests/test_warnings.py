@@ -183,6 +183,29 @@ def test_a_run_that_did_not_settle_warns():
     assert w["kind"] == "not_settled" and w["robots"] == ["f2"]
 
 
+def test_settling_needs_a_hold_of_10_s_or_half_a_short_run():
+    from formation_mpc.results.metrics import settling_time
+
+    thr = np.array([0.02])
+
+    def settled(duration, enter):
+        times = np.arange(0.0, duration + 1e-9, 0.2)
+        errors = np.where(times < enter - 1e-9, 0.5, 0.001)[:, None]
+        return settling_time(times, errors, thr)
+
+    # A 60 s run: 10 s inside at the end is settled, 9.8 s is not.
+    assert settled(60.0, 50.0) == pytest.approx(50.0)
+    assert settled(60.0, 50.2) is None
+    # A 10 s run that is inside from 3 s has held 7 s, more than half the run: settled.
+    # Half the run is the bar below 20 s (5 s here), so 5.2 s in is not.
+    assert settled(10.0, 3.0) == pytest.approx(3.0)
+    assert settled(10.0, 5.0) == pytest.approx(5.0)
+    assert settled(10.0, 5.2) is None
+    # Continuous at 20 s: half the run is the full hold there.
+    assert settled(20.0, 10.0) == pytest.approx(10.0)
+    assert settled(20.0, 10.2) is None
+
+
 def test_warnings_in_metrics_are_json_and_the_line_is_short():
     result = team()
     result.diagnostics["fallback"] = ["stop"] * len(result.commands)

@@ -7,7 +7,8 @@ __all__ = ["RECOVERY_WITHIN", "SETTLE_HOLD", "SETTLING_RULE", "THRESHOLDS", "WAR
 #: Settling thresholds: |l~| < 0.02 m, |psi~| < 0.05 rad.
 THRESHOLDS = (0.02, 0.05)
 
-#: How long (s) the errors must have stayed inside the thresholds to count as settled.
+#: How long (s) the errors must have stayed inside the thresholds to count as settled (half
+#: the run, for a run shorter than twice this).
 SETTLE_HOLD = 10.0
 
 #: Where the feasibility check warns, how soon (s) after each warned span the formation must
@@ -22,5 +23,5 @@ WARNED_MERGE = 1.0
 SETTLING_RULE = (
     f"Settling time: the first instant after which every formation error stays below "
     f"{THRESHOLDS[0]} m / {THRESHOLDS[1]} rad to the end of the run, for at least "
-    f"{SETTLE_HOLD:g} s (or the whole run, if shorter)."
+    f"{SETTLE_HOLD:g} s (half the run, if it is shorter than {2 * SETTLE_HOLD:g} s)."
 )

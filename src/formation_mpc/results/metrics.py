@@ -44,15 +44,16 @@ def settling_time(
     """First time after which every ``|error| < threshold`` up to the end.
 
     ``None`` if the errors are not inside at the end, or have been inside for less than
-    ``hold`` seconds (or the whole run, if it is shorter): a formation that only enters the
-    band in the last instants has not settled.
+    ``hold`` seconds, or half the run if it is shorter than ``2 hold``: a formation that only
+    enters the band in the last instants has not settled, and a short run is judged by a
+    hold it leaves room for (a 10 s run that settles at 3 s has held 7 s).
     """
     inside = np.all(np.abs(errors) < thresholds[None, :], axis=1)
     if not inside[-1]:
         return None
     outside = np.nonzero(~inside)[0]
     k = 0 if outside.size == 0 else int(outside[-1]) + 1
-    if times[-1] - times[k] < min(hold, times[-1] - times[0]):
+    if times[-1] - times[k] < min(hold, 0.5 * (times[-1] - times[0])):
         return None
     return round(float(times[k]), 9)  # a sample time, to the nanosecond
 
