@@ -209,7 +209,7 @@ def test_a_killed_node_s_robot_stops_and_the_run_completes(tmp_path):
     w = np.array([float(x) for x in cols["f2_w"][:-1]])
     after = t > killed_at + 0.2 + 1e-9  # the step under way when it died may still be its own
     assert after.any() and not v[after].any() and not w[after].any()
-    assert {"stop"} == {f for f, a in zip(cols["fallback"][:-1], after, strict=True) if a}
+    assert {"f2:stop"} == {f for f, a in zip(cols["fallback"][:-1], after, strict=True) if a}
     plant = result.nodes["plant"][0]
     assert plant["robots"]["f2"]["stopped"] >= after.sum()
     assert plant["robots"]["f1"]["deadline_misses"] == 0

@@ -91,6 +91,32 @@ def test_fallbacks_above_the_share_warn():
     assert "100%" in w["message"] and "previous_plan" in w["message"]
 
 
+def test_a_team_s_fallbacks_are_counted_per_command_and_per_robot():
+    from formation_mpc.control.team import TeamStepInfo
+    from formation_mpc.mpc.controller import StepInfo
+
+    def info(fallback):
+        empty = np.zeros((0,))
+        return StepInfo(0.1, 5, "ok", 1.0, True, empty, empty, empty, fallback)
+
+    # One step at which two robots fell back: the column names both.
+    row = TeamStepInfo(
+        per_robot={"f1": info(""), "f2": info("previous_plan"), "f3": info("stop")}
+    ).as_row()
+    assert row["fallback"] == "f2:previous_plan,f3:stop"
+    result = team()
+    k = len(result.commands)
+    both = "f2:previous_plan,f3:previous_plan"
+    result.diagnostics["fallback"] = [both] * 5 + ["f2:previous_plan"] + [""] * (k - 6)
+    metrics = compute_metrics(result)
+    # 11 commands from the plan fallback (not 5 steps of one pair and 1 of another).
+    assert metrics["fallbacks"] == {"previous_plan": 11}
+    assert metrics["fallback_robots"] == {"f2": 6, "f3": 5}
+    result.diagnostics["fallback"] = [both] * k
+    (w,) = run_warnings(result)
+    assert w["steps"] == k and w["fallbacks"] == {"previous_plan": 2 * k}
+
+
 def test_a_breach_of_the_safety_radius_names_the_pair_time_and_distance():
     result = team()
     k0 = 62  # at t = 12.4 s, f2 moves to within 0.226 m of f3

@@ -124,10 +124,12 @@ class TeamStepInfo:
         safety filter acted (it changed the command, or found that it could not keep the
         distance), and ``safety_breach``, one ``robot~other distance`` per robot whose
         command sent is predicted to break the distance (``;``-separated, empty if none).
+        ``fallback`` holds one ``robot:fallback`` per robot whose command came from a
+        fallback (``,``-separated, empty if none).
         """
         infos = list(self.per_robot.values())
         safety = self.safety
-        fallbacks = [i.fallback for i in infos if i.fallback]
+        fallbacks = [f"{n}:{i.fallback}" for n, i in self.per_robot.items() if i.fallback]
         statuses = sorted({i.status.split(":")[0] for i in infos})
         return {
             "cost": float(sum(i.cost for i in infos)),

@@ -15,7 +15,7 @@ from formation_mpc.results.chatter import chatter_metrics
 from formation_mpc.results.criteria import SETTLE_HOLD, THRESHOLDS
 from formation_mpc.results.record import SimResult
 from formation_mpc.results.recovery import clip_spans, recovery, recovery_summary
-from formation_mpc.results.warnings import run_warnings
+from formation_mpc.results.warnings import fallback_counts, run_warnings
 
 __all__ = [
     "FOLLOWER_STATES",
@@ -180,9 +180,10 @@ def _solver_statistics(diag: dict[str, list[Any]]) -> dict[str, Any]:
         vals, counts = np.unique(np.asarray(diag["status"], dtype=str), return_counts=True)
         out["solver_status"] = {str(v): int(c) for v, c in zip(vals, counts, strict=True)}
     if "fallback" in diag:
-        fallbacks = np.asarray([x for x in diag["fallback"] if x], dtype=str)
-        vals, counts = np.unique(fallbacks, return_counts=True)
-        out["fallbacks"] = {str(v): int(c) for v, c in zip(vals, counts, strict=True)}
+        kinds, robots = fallback_counts(str(x) for x in diag["fallback"])
+        out["fallbacks"] = dict(sorted(kinds.items()))
+        if robots:
+            out["fallback_robots"] = dict(sorted(robots.items()))
     return out
 
 

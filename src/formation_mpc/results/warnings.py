@@ -42,6 +42,7 @@ The thresholds and why they are where they are:
 
 from __future__ import annotations
 
+from collections.abc import Iterable
 from typing import Any
 
 import numpy as np
@@ -59,6 +60,7 @@ __all__ = [
     "SATURATION_HOLD",
     "TERMINAL_SHARE",
     "closest_pair",
+    "fallback_counts",
     "rate_text",
     "run_warnings",
     "warning_line",
@@ -143,6 +145,28 @@ def _time(result: SimResult, k: int) -> float:
     return float(result.times[k]) if k < len(result.times) else float(k * result.step)
 
 
+def fallback_counts(cells: Iterable[str]) -> tuple[dict[str, int], dict[str, int]]:
+    """How often each fallback gave a command, and how often each robot's came from one.
+
+    Each cell is a step's ``fallback`` column: a fallback's name (a paper model), or one
+    ``robot:fallback`` per robot (a team, ``,``-separated); empty, ``0`` or ``nan``: none.
+    The robots' counts are empty for a paper model's cells.
+    """
+    kinds: dict[str, int] = {}
+    robots: dict[str, int] = {}
+    for cell in cells:
+        if not cell or cell in ("0", "nan"):
+            continue
+        for item in str(cell).split(","):
+            robot, _, kind = item.rpartition(":")
+            if not kind:
+                continue
+            kinds[kind] = kinds.get(kind, 0) + 1
+            if robot:
+                robots[robot] = robots.get(robot, 0) + 1
+    return kinds, robots
+
+
 def _fallbacks(result: SimResult) -> list[dict[str, Any]]:
     cells = [str(x) for x in result.diagnostics.get("fallback", [])]
     if not cells:
@@ -151,11 +175,7 @@ def _fallbacks(result: SimResult) -> list[dict[str, Any]]:
     share = len(used) / len(cells)
     if share <= FALLBACK_SHARE:
         return []
-    kinds: dict[str, int] = {}
-    for k in used:
-        for kind in cells[k].split(","):
-            if kind:
-                kinds[kind] = kinds.get(kind, 0) + 1
+    kinds, _ = fallback_counts(cells[k] for k in used)
     top = max(kinds, key=lambda s: kinds[s])
     return [
         {
