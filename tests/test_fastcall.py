@@ -56,6 +56,39 @@ def test_numeric_function_reports_failure_and_wrong_arity():
     assert isinstance(info.value, UsageError)
 
 
+def _failing_qp_call() -> ca.Function:
+    """A function whose QP (DAQP) fails inside it: a huge singular Hessian, unmeetable bounds."""
+    qp = ca.conic(
+        "q",
+        "daqp",
+        {"h": ca.Sparsity.dense(2, 2), "a": ca.Sparsity.dense(1, 2)},
+        {"error_on_fail": True},
+    )
+    s = ca.MX.sym("s")
+    out = qp(
+        h=ca.MX(ca.DM([[1e27, 1e27], [1e27, 1e27]])) * s,
+        g=ca.DM([-1e12, -1e12]),
+        a=ca.DM([[1, 1]]),
+        lba=1.5,
+        uba=3,
+        lbx=ca.DM([0, 0]),
+        ubx=ca.DM([1, 0.2]),
+    )
+    return ca.Function("failing", [s], [out["x"]])
+
+
+def test_a_failing_qp_s_inputs_go_to_the_debug_log_not_the_terminal(capsys, caplog):
+    # CasADi prints the failing QP's inputs (here 15 lines, in a team's step 100 and more)
+    # to sys.stderr when a call fails inside a function; the user sees a fallback instead.
+    nf = NumericFunction(_failing_qp_call())
+    with caplog.at_level("DEBUG", logger="formation_mpc.mpc.fastcall"):
+        with pytest.raises(RuntimeError):
+            nf(1.0)
+    assert capsys.readouterr().err == ""
+    (record,) = caplog.records
+    assert record.levelname == "DEBUG" and "Input 0 (h)" in record.getMessage()
+
+
 @settings(max_examples=200, deadline=None)
 @given(arrays(np.float64, st.integers(0, 30), elements=st.floats(-50, 50)))
 def test_unwrap_equals_numpy(angles):

@@ -282,11 +282,16 @@ def build_parser() -> argparse.ArgumentParser:
             "finished is written and marked interrupted)"
         ),
     )
-    p.add_argument("--debug", action="store_true", help="show tracebacks on errors")
+    p.add_argument(
+        "--debug", action="store_true", help="show tracebacks on errors, and the debug log"
+    )
     p.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
     common = argparse.ArgumentParser(add_help=False)
     common.add_argument(
-        "--debug", action="store_true", default=argparse.SUPPRESS, help="show tracebacks on errors"
+        "--debug",
+        action="store_true",
+        default=argparse.SUPPRESS,
+        help="show tracebacks on errors, and the debug log",
     )
     sub = p.add_subparsers(dest="command", required=True)
 
@@ -426,6 +431,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     logging.basicConfig(level=logging.INFO, format="%(message)s", stream=sys.stderr)
+    if args.debug:  # and the details the library logs (a failed QP's inputs, ...)
+        logging.getLogger("formation_mpc").setLevel(logging.DEBUG)
     with StopRequests() as stops, warnings.catch_warnings():
         if not args.debug:
             warnings.simplefilter("ignore", RuntimeWarning)

@@ -7,11 +7,20 @@ through ``f(u, p)`` and 1.3 us through its buffer. :class:`NumericFunction` bind
 arrays to the inputs and outputs of a function once (CasADi's ``Function.buffer``) and then
 only copies numbers in and out. Each instance holds its own evaluation memory, so solvers
 that keep state between calls (qpOASES) are not shared between instances.
+
+When a QP solver fails inside a call, CasADi prints the failing call's inputs (whole
+matrices, a hundred lines or more) to Python's ``sys.stderr``. A call on the main thread
+keeps that text out of the terminal: it goes to the log at DEBUG (``--debug`` shows it); a
+call that succeeds passes anything printed on to ``sys.stderr``.
 """
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+import io
+import logging
+import sys
+import threading
+from collections.abc import Callable, Sequence
 from typing import Any
 
 import casadi as ca
@@ -21,6 +30,38 @@ from numpy.typing import ArrayLike, NDArray
 from formation_mpc.core.errors import ConfigurationError, SolverError, UsageError
 
 __all__ = ["MappedFunction", "NumericFunction"]
+
+_log = logging.getLogger(__name__)
+
+
+def _evaluate(
+    name: str, trigger: Callable[[], None], ret: Callable[[], int], sink: io.StringIO
+) -> int:
+    """Run one evaluation; its return code. See the module notes for what it prints.
+
+    ``sink`` is the caller's own buffer (empty between calls).
+    """
+    if threading.get_ident() != threading.main_thread().ident:
+        trigger()  # sys.stderr is the process's: swapping it from two threads would lose it
+        return ret()
+    saved = sys.stderr
+    sys.stderr = sink
+    flag = -1  # until the evaluation returns: raising is failing
+    try:
+        trigger()
+        flag = ret()
+    finally:
+        if sys.stderr is sink:
+            sys.stderr = saved
+        if sink.tell():
+            text = sink.getvalue()
+            sink.seek(0)
+            sink.truncate()
+            if flag:
+                _log.debug("%s failed; CasADi printed:\n%s", name, text)
+            else:
+                saved.write(text)
+    return flag
 
 
 def _dense(f: ca.Function) -> ca.Function:
@@ -56,6 +97,7 @@ class NumericFunction:
         f = _dense(function)
         self._f = f
         self._buffer, self._trigger = f.buffer()
+        self._sink = io.StringIO()  # what CasADi prints in a call (see _evaluate)
         self._ins = [np.zeros(f.nnz_in(i)) for i in range(f.n_in())]
         self._outs = [np.zeros(f.nnz_out(i)) for i in range(f.n_out())]
         self._shapes = [(f.size1_out(i), f.size2_out(i)) for i in range(f.n_out())]
@@ -96,8 +138,7 @@ class NumericFunction:
                     self.name,
                     f"input {i} ({self._f.name_in(i)}) must have shape {(r, c)}, got {shape}",
                 )
-        self._trigger()
-        flag = self._buffer.ret()
+        flag = _evaluate(self.name, self._trigger, self._buffer.ret, self._sink)
         if flag:
             raise SolverError(f"{self.name}: evaluation failed (return code {flag})")
         out: list[NDArray[np.float64]] = []
@@ -132,6 +173,7 @@ class MappedFunction:
         self.m = m
         self._f = f.map(m, "serial")
         self._buffer, self._trigger = self._f.buffer()
+        self._sink = io.StringIO()  # what CasADi prints in a call (see _evaluate)
         # Point k's block of a mapped argument or result is row k: the map lays the points'
         # matrices side by side, which in column-major order is one block after another.
         self._ins = [np.zeros((m, f.nnz_in(i))) for i in range(f.n_in())]
@@ -175,8 +217,7 @@ class MappedFunction:
                     f"input {i} ({self._f.name_in(i)}) must have shape {dst.shape} "
                     f"or {(dst.shape[1],)}, got {arr.shape}",
                 )
-        self._trigger()
-        flag = self._buffer.ret()
+        flag = _evaluate(self.name, self._trigger, self._buffer.ret, self._sink)
         if flag:
             raise SolverError(f"{self.name}: evaluation failed (return code {flag})")
         per_output = [

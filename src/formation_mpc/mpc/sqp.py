@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import contextlib
 import ctypes
+import logging
 import os
 import sys
 import time
@@ -51,6 +52,8 @@ __all__ = [
     "SolveResult",
     "make_solver",
 ]
+
+_log = logging.getLogger(__name__)
 
 #: The cost of a plan and whether it ends in the terminal region (the certificate's bound).
 Bound = tuple[float, bool]
@@ -470,7 +473,10 @@ class GaussNewtonSQP:
             try:
                 u_next, alpha, step_inf, J, viol = self._iterate(u, pd)
             except RuntimeError as exc:  # the QP solver(s) gave up on this linearisation
-                status = f"qp_failed: {str(exc).splitlines()[0][:120]}"
+                # One status for all such failures (metrics.json counts statuses); CasADi's
+                # message, with its source paths, goes to the log.
+                _log.debug("the QP solvers failed: %s", exc)
+                status = "qp_failed"
                 break
             self._iteration_estimate = max(
                 0.8 * self._iteration_estimate, time.perf_counter() - t_it
