@@ -611,3 +611,22 @@ def test_inset_on_the_obstacle_passage_when_the_transient_needs_none():
     (inset,) = ax_xy.child_axes
     assert any(t.get_text().startswith("closest to an obstacle") for t in inset.texts)
     assert passage_box(lpsi_result()) is None  # no obstacles
+
+
+def test_a_desired_value_four_links_share_is_named_briefly_and_the_layout_holds(tmp_path):
+    # Four links at 0.5 m: one dashed line, named by its first and last states and how many
+    # share it. The full chain of names was wider than panel (c), and the layout collapsed.
+    import warnings
+
+    fig = viz.plot_result(team_result(4, obstacles=[(5.0, 1.0, 0.3)]))
+    dist_ax = _panel(fig, "(c)")[0]
+    (angle_ax,) = [ax for ax in fig.axes if ax.get_ylabel() == "angle (rad)"]
+    texts = [t.get_text() for t in dist_ax.get_legend().get_texts()]
+    (desired,) = [t for t in texts if " ... " in t]
+    assert desired.endswith("(4) = 0.5 m") and desired.count("=") == 1
+    assert len(_lines_by_gid(fig, "desired:")) == 2  # one for the distances, one for the angles
+    assert any("(4) = 3.14 rad" in t.get_text() for t in angle_ax.get_legend().get_texts())
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # "constrained_layout not applied" is a UserWarning
+        viz.save_figure(fig, tmp_path / "team4.png")
+    _assert_png(tmp_path / "team4.png")

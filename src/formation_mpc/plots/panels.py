@@ -222,7 +222,13 @@ def draw_states(
             else:
                 shared.append((y, [i]))
         for y, members in shared:
-            names = " = ".join(state_label(main.state_names[i], desired=True) for i in members)
+            labels = [state_label(main.state_names[i], desired=True) for i in members]
+            # More than two share it (a team's links): the first and last, and how many.
+            names = (
+                " = ".join(labels)
+                if len(labels) <= 2
+                else f"{labels[0]} ... {labels[-1]} ({len(labels)})"
+            )
             ax.axhline(
                 y,
                 **DESIRED,

@@ -90,11 +90,15 @@ def _draw_row(
     if finite.any():
         k = int(np.nanargmin(values))
         ax.plot(t[k], values[k], marker="v", color=INK, markersize=6, linestyle="none")
+        # Text to the right of the marker in the first half of the run, else to its left,
+        # so that it stays inside the axes.
+        right = len(t) > 0 and t[k] <= 0.5 * (float(t[0]) + float(t[-1]))
         ax.annotate(
             f"min {values[k]:.3f} m at {t[k]:.1f} s",
             xy=(t[k], values[k]),
-            xytext=(6, 5),
+            xytext=(6 if right else -6, 5),
             textcoords="offset points",
+            ha="left" if right else "right",
             va="bottom",
             fontsize=SMALL,
             color=INK,
