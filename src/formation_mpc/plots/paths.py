@@ -179,10 +179,14 @@ def snapshot_samples(result: SimResult) -> NDArray[np.int_]:
 
 
 def _dart_size(result: SimResult) -> float:
-    """Length (m) of a snapshot's dart: 1/22 of the view, within 0.9 of the typical spacing."""
+    """Length (m) of a snapshot's dart, within 0.9 of the typical spacing.
+
+    1/18 of the view, and at least twice ``d`` where that is at most a tenth of the view.
+    """
     pts = _all_points(result)
     span = float(max(np.ptp(pts[:, 0]), np.ptp(pts[:, 1]), 1e-3))
-    size = max(span / 18.0, 2.0 * float(result.limits.get("d", 0.1) or 0.1))
+    d = float(result.limits.get("d", 0.1) or 0.1)
+    size = max(span / 18.0, min(2.0 * d, span / 10.0))
     final = np.vstack([result.follower_poses[-1, :, :2], result.leader_poses[-1:, :2]])
     if len(final) >= 2:
         gap = np.linalg.norm(final[:, None, :] - final[None, :, :], axis=-1)
@@ -246,6 +250,9 @@ def _label_snapshots(ax: Axes, result: SimResult, samples: NDArray[np.int_], siz
             gid="snapshot-time",
             path_effects=[withStroke(linewidth=2.2, foreground="white")],
         )
+        # Room for the label in the view (twice its offset: the text's own extent).
+        ax.update_datalim([tuple(at + 2.0 * offset)])
+    ax.autoscale_view()
 
 
 def _name_at_end(ax: Axes, result: SimResult, colours: dict[str, str], size: float) -> None:
