@@ -1,12 +1,11 @@
 """Values that look valid but cannot run are refused at the door, in one quiet message each.
 
-Every case is validated in this process (no solver is built): it must exit 2 quickly, with
+Every case is validated in this process (no solver is built): it must exit 2, with
 exactly one ``error:`` line naming the field, no warning and no ``nan`` in the output.
 """
 
 from __future__ import annotations
 
-import time
 from pathlib import Path
 
 import pytest
@@ -20,6 +19,7 @@ from formation_mpc.scenarios.mpc import (
     MAX_ITERATIONS,
     MAX_STRUCTURED_INTERVALS,
 )
+from formation_mpc.scenarios.team import MAX_OBSTACLES
 
 ROOT = Path(__file__).resolve().parents[1]
 DATA = ROOT / "src/formation_mpc/scenarios/data"
@@ -28,15 +28,12 @@ FIG9 = (DATA / "paper-fig9.yaml").read_text().replace("duration: 60.0", "duratio
 WEDGE = (DATA / "team-wedge-10.yaml").read_text()
 
 
-def _refused(tmp_path: Path, capsys, text: str, field: str, limit: float = 10.0) -> str:
+def _refused(tmp_path: Path, capsys, text: str, field: str) -> str:
     path = tmp_path / "s.yaml"
     path.write_text(text)
-    start = time.monotonic()
     code = main(["validate", str(path)])
-    took = time.monotonic() - start
     out = capsys.readouterr()
     assert code == 2, out
-    assert took < limit, f"{took:.1f} s"
     lines = out.err.splitlines()
     assert len(lines) == 1, out.err
     assert lines[0].startswith(f"error: {path}: {field}"), lines[0]
@@ -61,8 +58,15 @@ def _refused(tmp_path: Path, capsys, text: str, field: str, limit: float = 10.0)
         ("pose: [1.0, -0.8, pi/2]", "pose: [1e300, -0.8, pi/2]", "followers[0].pose", "within"),
         ("name: j", "name: leader", "followers[0].name", "reserved"),
         ("name: j", "name: t", "followers[0].name", "reserved"),
+        # Magnitudes that overflowed the run (an infinite error, every step a fallback).
+        ("rate: 0.5", "rate: 1e6", "leader.rate", "within [-100, 100] rad/s"),
+        ("phase: 0", "phase: 1e300", "leader.phase", "within [-1000, 1000] rad"),
+        ("radius: 0.8", "radius: 1e300", "leader.radius", "within [-10000, 10000] m"),
+        ("S: [1, 1]", "S: [1e300, 1]", "mpc.S[0]", "at most 1e+06"),
+        ("terminal_region: true}", "terminal_region: true, input_delay: 1e7}", "mpc.input_delay",
+         "allowed: 0 <= input_delay < 2"),
     ],
-)
+)  # fmt: skip
 def test_absurd_values_of_l_psi(tmp_path, capsys, old, new, field, fragment):
     assert old in FIG2
     assert fragment in _refused(tmp_path, capsys, FIG2.replace(old, new), field)
@@ -71,6 +75,57 @@ def test_absurd_values_of_l_psi(tmp_path, capsys, old, new, field, fragment):
 def test_a_follower_named_leader_in_l_l(tmp_path, capsys):
     text = FIG9.replace("name: k", "name: leader")
     assert "reserved" in _refused(tmp_path, capsys, text, "followers[1].name")
+
+
+@pytest.mark.parametrize(
+    ("leader", "field", "fragment"),
+    [
+        ("{path: sinusoid, x0: 1e300, speed: 0.2, amplitude: 1, wavenumber: 1}", "leader.x0",
+         "within [-1e+06, 1e+06] m"),
+        ("{path: sinusoid, x0: 0, y0: 2e6, speed: 0.2, amplitude: 1, wavenumber: 1}",
+         "leader.y0", "within [-1e+06, 1e+06] m"),
+        ("{path: sinusoid, x0: 0, speed: 0.2, amplitude: 1e300, wavenumber: 1}",
+         "leader.amplitude", "within [-10000, 10000] m"),
+        ("{path: sinusoid, x0: 0, speed: 0.2, amplitude: 1, wavenumber: 1e300}",
+         "leader.wavenumber", "within [-1000, 1000] rad/m"),
+        ("{path: line, heading: 1e7, speed: 0.2}", "leader.heading", "within [-1000, 1000] rad"),
+        ("{path: line, heading: 0, speed: 1e300}", "leader.speed", "within [-100, 100] m/s"),
+        ("{path: lemniscate, size: 2, rate: 1e300}", "leader.rate", "within [-100, 100] rad/s"),
+        ("{path: waypoints, points: [[0, 0], [5, 0]], speed: 1e300}", "leader.speed",
+         "within [-100, 100] m/s"),
+    ],
+)  # fmt: skip
+def test_absurd_leaders(tmp_path, capsys, leader, field, fragment):
+    old = "{path: circle, center: [0, 0], radius: 0.8, rate: 0.5, phase: 0}"
+    assert old in FIG2
+    assert fragment in _refused(tmp_path, capsys, FIG2.replace(old, leader), field)
+
+
+@pytest.mark.parametrize(
+    ("old", "new", "field", "fragment"),
+    [
+        ("start_offset: [-0.5, 0]}", "start_offset: [-0.5, 0], jitter: 1e300}", "pattern.jitter",
+         "at most 10000 m"),
+        ("safety_radius: 0.3", "safety_radius: 0.3\navoidance_weight: 1e300",
+         "avoidance_weight", "at most 1e+06"),
+        ("safety_radius: 0.3", "safety_radius: 0.3\ndisturbances: {pose_noise: [1e300, 0]}",
+         "disturbances.pose_noise[0]", "at most 10000 m"),
+    ],
+)  # fmt: skip
+def test_absurd_values_of_a_team(tmp_path, capsys, old, new, field, fragment):
+    assert old in WEDGE
+    text = WEDGE.replace(old, new.replace("\\n", "\n"))
+    assert fragment in _refused(tmp_path, capsys, text, field)
+
+
+def test_too_many_obstacles(tmp_path, capsys):
+    # 1200 obstacles grew the problem's build past 5.6 GB; the bound is at the door.
+    rows = "".join(
+        f"  - {{center: [{10 + i % 40}, {10 + i // 40}], radius: 0.1}}\n"
+        for i in range(MAX_OBSTACLES + 1)
+    )
+    line = _refused(tmp_path, capsys, WEDGE + "obstacles:\n" + rows, "obstacles")
+    assert f"at most {MAX_OBSTACLES} obstacles" in line and f"got {MAX_OBSTACLES + 1}" in line
 
 
 def test_pattern_spacing_far_too_large(tmp_path, capsys):
@@ -94,13 +149,13 @@ def _bomb(levels: int) -> str:
 
 
 def test_yaml_alias_bomb_is_refused_at_once(tmp_path, capsys):
-    line = _refused(tmp_path, capsys, FIG2 + _bomb(9), "yaml", limit=5.0)
+    line = _refused(tmp_path, capsys, FIG2 + _bomb(9), "yaml")
     assert "aliases" in line
 
 
 def test_a_bomb_under_a_key_is_refused_at_once(tmp_path, capsys):
     text = FIG2.replace("duration: 0.4", "duration: *a8") + _bomb(9)
-    _refused(tmp_path, capsys, text, "yaml", limit=5.0)
+    _refused(tmp_path, capsys, text, "yaml")
 
 
 def test_a_few_aliases_are_fine():

@@ -478,7 +478,7 @@ def test_bad_scenario_is_refused(path: Path) -> None:
         ("max-solve-time-infinite", "finite"),
         ("leader-stands-still", "the paper's terminal region assumes v_i > 0 (lower bounded)"),
         ("leader-stands-still", "allowed: speed > 1e-06 m/s for t in [0, 42] s"),
-        ("leader-speed-not-finite", "leader speed is not a finite number"),
+        ("leader-amplitude-huge", "must be within [-10000, 10000] m"),
         ("ll-pattern-impossible", "allowed: 0 < l_jk <= 1.1 m"),
         ("ll-pattern-degenerate", "G_jk is singular at this pattern"),
         ("ll-pattern-degenerate", "move l_jk away from 0.3 and 0.9 m"),

@@ -398,6 +398,16 @@ def run_problems(scenario: Scenario) -> list[tuple[str, str]]:
         problems.append(("disturbances.plan_loss", reason))
     if scenario.model == TEAM_MODEL and scenario.mpc.input_delay:
         problems.append(("mpc.input_delay", "not yet supported for model team; allowed: 0"))
+    elif 1 <= round(steps) <= MAX_RUN_STEPS and scenario.mpc.input_delay >= round(steps):
+        # The MPC predicts through the commands in flight: one per step of the delay.
+        problems.append(
+            (
+                "mpc.input_delay",
+                f"{scenario.mpc.input_delay} control steps "
+                f"({fmt(scenario.mpc.input_delay * scenario.mpc.step)} s) is as long as the "
+                f"whole run ({round(steps)} steps); allowed: 0 <= input_delay < {round(steps)}",
+            )
+        )
     if scenario.model == TEAM_MODEL and scenario.safety_radius is not None and not problems:
         problem = safety_problem(scenario, scenario.safety_radius)
         if problem is not None:

@@ -8,9 +8,14 @@ from typing import Annotated, Literal, get_args
 from pydantic import AfterValidator, BeforeValidator
 
 from formation_mpc.scenarios.fields import (
+    MAX_ANGLE,
+    MAX_LENGTH,
+    MAX_RATE,
+    MAX_SPEED,
     Section,
     Seed,
     StepDelay,
+    at_most,
     fmt,
     non_negative_in,
     sequence,
@@ -45,22 +50,28 @@ def _std_pair(units: tuple[str, str], labels: str) -> Callable[[object], object]
 
 
 _PositionStd = Annotated[
-    float, BeforeValidator(to_number), AfterValidator(non_negative_in("m", "a standard deviation"))
+    float,
+    BeforeValidator(to_number),
+    AfterValidator(non_negative_in("m", "a standard deviation")),
+    AfterValidator(at_most(MAX_LENGTH, "m", "lengths of a formation of ground robots")),
 ]
 _HeadingStd = Annotated[
     float,
     BeforeValidator(to_number),
     AfterValidator(non_negative_in("rad", "a standard deviation")),
+    AfterValidator(at_most(MAX_ANGLE, "rad", "every angle is within pi of one below that")),
 ]
 _SpeedStd = Annotated[
     float,
     BeforeValidator(to_number),
     AfterValidator(non_negative_in("m/s", "a standard deviation")),
+    AfterValidator(at_most(MAX_SPEED, "m/s", "as robot.v_max")),
 ]
 _TurnRateStd = Annotated[
     float,
     BeforeValidator(to_number),
     AfterValidator(non_negative_in("rad/s", "a standard deviation")),
+    AfterValidator(at_most(MAX_RATE, "rad/s", "as robot.w_max")),
 ]
 #: ``[position std (m, each axis), heading std (rad)]``.
 PoseNoise = Annotated[

@@ -83,6 +83,7 @@ import numpy as np
 import yaml
 from numpy.typing import NDArray
 from pydantic import (
+    AfterValidator,
     BeforeValidator,
     Field,
     ValidationError,
@@ -109,7 +110,7 @@ from formation_mpc.scenarios.errors import problems_from_validation_error
 from formation_mpc.scenarios.fields import (
     MAX_ANGLE,
     Metres,
-    PositiveNumber,
+    PositiveWeight,
     ScenarioName,
     Seconds,
     Section,
@@ -125,9 +126,25 @@ from formation_mpc.scenarios.leader import LeaderConfig, build_leader
 from formation_mpc.scenarios.models import STATE_NAMES, TEAM_MODEL
 from formation_mpc.scenarios.mpc import MpcConfig
 from formation_mpc.scenarios.robot import RobotConfig
-from formation_mpc.scenarios.team import AvoidanceOrder, ObstacleConfig, PatternConfig
+from formation_mpc.scenarios.team import (
+    MAX_OBSTACLES,
+    AvoidanceOrder,
+    ObstacleConfig,
+    PatternConfig,
+)
 
 __all__ = ["Scenario", "validate_scenario"]
+
+
+def _not_too_many_obstacles(
+    value: tuple[ObstacleConfig, ...] | None,
+) -> tuple[ObstacleConfig, ...] | None:
+    if value is not None and len(value) > MAX_OBSTACLES:
+        raise ValueError(
+            f"at most {MAX_OBSTACLES} obstacles (each is a term of every robot's problem at "
+            f"every instant of the horizon), got {len(value)}"
+        )
+    return value
 
 
 def _bearing_problem(value: float) -> str:
@@ -178,9 +195,13 @@ class Scenario(Section):
     robot: RobotConfig
     leader: LeaderConfig
     safety_radius: Metres | None = Field(default=None, validate_default=True)
-    avoidance_weight: PositiveNumber | None = Field(default=None, validate_default=True)
+    avoidance_weight: PositiveWeight | None = Field(default=None, validate_default=True)
     avoidance_order: AvoidanceOrder | None = Field(default=None, validate_default=True)
-    obstacles: Annotated[tuple[ObstacleConfig, ...] | None, BeforeValidator(sequence_or_none)] = (
+    obstacles: Annotated[
+        tuple[ObstacleConfig, ...] | None,
+        BeforeValidator(sequence_or_none),
+        AfterValidator(_not_too_many_obstacles),
+    ] = (
         Field(default=None, validate_default=True)
     )
     pattern: PatternConfig | None = Field(default=None, validate_default=True)

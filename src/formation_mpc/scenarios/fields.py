@@ -25,8 +25,14 @@ __all__ = [
     "MAX_ANGLE",
     "MAX_LENGTH",
     "MAX_MAGNITUDE",
+    "MAX_RATE",
+    "MAX_SPEED",
+    "MAX_WEIGHT",
     "PROBLEMS_KIND",
     "RESERVED_NAMES",
+    "Angle",
+    "Coordinate",
+    "CostWeight",
     "Count",
     "FollowerName",
     "Metres",
@@ -39,17 +45,22 @@ __all__ = [
     "Pose",
     "PositiveCount",
     "PositiveNumber",
+    "PositiveWeight",
     "RadiansPerSecond",
     "RobotName",
     "ScenarioName",
     "Seconds",
     "Section",
     "Seed",
+    "SignedLength",
+    "SpeedValue",
     "StepDelay",
+    "TurnRate",
     "Weights",
     "at_most",
     "describe",
     "fmt",
+    "magnitude_at_most",
     "non_negative_in",
     "none_is_empty",
     "plain",
@@ -70,6 +81,13 @@ MAX_MAGNITUDE = 1e6
 MAX_LENGTH = 1e4
 #: Largest magnitude of a bearing (rad): every bearing is within pi of one below it.
 MAX_ANGLE = 1e3
+#: Largest speed (m/s) of a robot or a leader, and largest turn rate (rad/s): as the
+#: robot's ``v_max`` and ``w_max`` bounds (with larger values every step fell back).
+MAX_SPEED = 100.0
+MAX_RATE = 100.0
+#: Largest weight of a cost term (the MPC's ``P``, ``S``, ``K``, the avoidance's): the
+#: costs are sums of squares times weights, and 1e300 overflowed them to inf.
+MAX_WEIGHT = 1e6
 #: Follower names refused: the leader's and the time's columns of ``trajectory.csv``.
 RESERVED_NAMES = ("leader", "t")
 #: Follower names may not start so: the formation states' columns (``l_ij``, ``psi_a_b``).
@@ -152,6 +170,20 @@ def at_most(limit: float, unit: str, why: str) -> Callable[[float], float]:
 
 def _unit(unit: str) -> str:
     return f" {unit}" if unit else ""
+
+
+def magnitude_at_most(limit: float, unit: str, why: str) -> Callable[[float], float]:
+    """An after-validator refusing ``|value| > limit``, saying why the bound is there."""
+
+    def check(value: float) -> float:
+        if not abs(value) <= limit:
+            raise ValueError(
+                f"must be within [-{fmt(limit)}, {fmt(limit)}]{_unit(unit)} ({why}), "
+                f"got {fmt(value)}"
+            )
+        return value
+
+    return check
 
 
 def _positive_in(unit: str = "") -> Callable[[float], float]:
@@ -343,8 +375,64 @@ Pose = Annotated[
     AfterValidator(_length(3, "[x, y, theta]")),
     AfterValidator(_coordinates_within),
 ]
+#: A coordinate of a position (m): within :data:`MAX_MAGNITUDE`.
+Coordinate = Annotated[
+    float,
+    BeforeValidator(to_number),
+    AfterValidator(magnitude_at_most(MAX_MAGNITUDE, "m", "farther is no place a robot drives to")),
+]
+#: A heading or phase (rad): within :data:`MAX_ANGLE` (every angle is within pi of one).
+Angle = Annotated[
+    float,
+    BeforeValidator(to_number),
+    AfterValidator(
+        magnitude_at_most(MAX_ANGLE, "rad", "every angle is within pi of one below that")
+    ),
+]
+#: A signed length (m), such as an amplitude: within :data:`MAX_LENGTH`.
+SignedLength = Annotated[
+    float,
+    BeforeValidator(to_number),
+    AfterValidator(magnitude_at_most(MAX_LENGTH, "m", "lengths of a formation of ground robots")),
+]
+#: A speed (m/s; its sign may be checked elsewhere): within :data:`MAX_SPEED`.
+SpeedValue = Annotated[
+    float,
+    BeforeValidator(to_number),
+    AfterValidator(magnitude_at_most(MAX_SPEED, "m/s", "as robot.v_max")),
+]
+#: A turn rate (rad/s; its sign may be checked elsewhere): within :data:`MAX_RATE`.
+TurnRate = Annotated[
+    float,
+    BeforeValidator(to_number),
+    AfterValidator(magnitude_at_most(MAX_RATE, "rad/s", "as robot.w_max")),
+]
+#: A weight or gain of a cost term, at most :data:`MAX_WEIGHT` (its sign checked elsewhere).
+CostWeight = Annotated[
+    float,
+    BeforeValidator(to_number),
+    AfterValidator(at_most(MAX_WEIGHT, "", "costs are squares times weights")),
+]
+#: A weight of a cost term, > 0 and at most :data:`MAX_WEIGHT`.
+PositiveWeight = Annotated[
+    float,
+    BeforeValidator(to_number),
+    AfterValidator(_positive),
+    AfterValidator(at_most(MAX_WEIGHT, "", "costs are squares times weights")),
+]
 #: Diagonal weights, one positive number per formation state.
-Weights = Annotated[tuple[PositiveNumber, ...], BeforeValidator(sequence)]
+Weights = Annotated[
+    tuple[
+        Annotated[
+            float,
+            BeforeValidator(to_number),
+            AfterValidator(_positive),
+            AfterValidator(at_most(MAX_WEIGHT, "", "costs are squares times weights")),
+        ],
+        ...,
+    ],
+    BeforeValidator(sequence),
+]
 ScenarioName = Annotated[
     str,
     AfterValidator(

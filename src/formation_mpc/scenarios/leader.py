@@ -12,6 +12,7 @@ from typing import Annotated, Literal, Union
 import numpy as np
 from numpy.typing import NDArray
 from pydantic import (
+    AfterValidator,
     BeforeValidator,
     Field,
     StrictBool,
@@ -23,13 +24,26 @@ from scipy.optimize import minimize_scalar
 from formation_mpc.leaders import Leader
 from formation_mpc.leaders.paths import make_leader
 from formation_mpc.scenarios.fields import (
-    Number,
+    Angle,
+    Coordinate,
     Point,
     Section,
+    SignedLength,
+    SpeedValue,
+    TurnRate,
     fmt,
+    magnitude_at_most,
     plain,
     sequence,
+    to_number,
 )
+
+#: A sine wave's wavenumber (rad/m): shorter than 6 mm a wavelength is no path to follow.
+Wavenumber = Annotated[
+    float,
+    BeforeValidator(to_number),
+    AfterValidator(magnitude_at_most(1e3, "rad/m", "a wavelength of at least 6 mm")),
+]
 
 __all__ = [
     "LEADER_MODELS",
@@ -62,9 +76,9 @@ class CircleLeader(Section):
 
     path: Literal["circle"]
     center: Point = (0.0, 0.0)
-    radius: Number
-    rate: Number
-    phase: Number = 0.0
+    radius: SignedLength
+    rate: TurnRate
+    phase: Angle = 0.0
 
 
 class SinusoidLeader(Section):
@@ -82,11 +96,11 @@ class SinusoidLeader(Section):
     """
 
     path: Literal["sinusoid"]
-    x0: Number
-    speed: Number
-    amplitude: Number
-    wavenumber: Number
-    y0: Number = 0.0
+    x0: Coordinate
+    speed: SpeedValue
+    amplitude: SignedLength
+    wavenumber: Wavenumber
+    y0: Coordinate = 0.0
 
 
 class LineLeader(Section):
@@ -101,8 +115,8 @@ class LineLeader(Section):
 
     path: Literal["line"]
     start: Point = (0.0, 0.0)
-    heading: Number
-    speed: Number
+    heading: Angle
+    speed: SpeedValue
 
 
 class LemniscateLeader(Section):
@@ -118,9 +132,9 @@ class LemniscateLeader(Section):
 
     path: Literal["lemniscate"]
     center: Point = (0.0, 0.0)
-    size: Number
-    rate: Number
-    phase: Number = 0.0
+    size: SignedLength
+    rate: TurnRate
+    phase: Angle = 0.0
 
 
 class WaypointsLeader(Section):
@@ -135,7 +149,7 @@ class WaypointsLeader(Section):
 
     path: Literal["waypoints"]
     points: Annotated[tuple[Point, ...], BeforeValidator(sequence)]
-    speed: Number
+    speed: SpeedValue
     closed: StrictBool = False
 
 

@@ -13,6 +13,7 @@ from pydantic import AfterValidator, BeforeValidator, StrictBool, model_validato
 from formation_mpc.core.errors import ConfigurationError
 from formation_mpc.mpc import MPCSettings
 from formation_mpc.scenarios.fields import (
+    CostWeight,
     Count,
     Number,
     Section,
@@ -104,9 +105,9 @@ class MpcConfig(Section):
             at_most(MAX_ITERATIONS, "", "each iteration is unrolled into the solver's function")
         ),
     ] = 5
-    P: Annotated[tuple[Number, ...], BeforeValidator(sequence)]
-    S: Annotated[tuple[Number, ...], BeforeValidator(sequence)]
-    K: Annotated[tuple[Number, ...], BeforeValidator(sequence)]
+    P: Annotated[tuple[CostWeight, ...], BeforeValidator(sequence)]
+    S: Annotated[tuple[CostWeight, ...], BeforeValidator(sequence)]
+    K: Annotated[tuple[CostWeight, ...], BeforeValidator(sequence)]
     terminal_region: StrictBool = True
     max_solve_time: Number | None = None
     solver: Solver = "sqp"

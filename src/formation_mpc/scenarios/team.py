@@ -9,11 +9,13 @@ from pydantic import AfterValidator, BeforeValidator, model_validator
 from formation_mpc.control.team import AVOIDANCE_ORDERS
 from formation_mpc.mpc import Avoidance
 from formation_mpc.scenarios.fields import (
+    MAX_LENGTH,
     Metres,
     Point,
     PositiveCount,
     Section,
     Seed,
+    at_most,
     non_negative_in,
     problem_error,
     to_number,
@@ -25,6 +27,7 @@ __all__ = [
     "DEFAULT_TEAM_ESCAPE",
     "DEFAULT_TEAM_RATE_WEIGHT",
     "DEFAULT_TEAM_START_FACTOR",
+    "MAX_OBSTACLES",
     "MAX_TEAM_SIZE",
     "PATTERN_TYPES",
     "AvoidanceOrder",
@@ -74,6 +77,10 @@ PatternType = Literal["column", "line", "wedge", "diamond", "circle-around"]
 PATTERN_TYPES: tuple[str, ...] = get_args(PatternType)
 #: Most followers a team may have; more is surely a typo.
 MAX_TEAM_SIZE = 1000
+#: Most obstacles a team scenario may have: each is a term of every robot's problem at
+#: every instant of the horizon, and the compiled problem grows with them (400 made 125 MB
+#: of C source and a 2 s run took 40 s; 1200 ran out of memory while the problem was built).
+MAX_OBSTACLES = 100
 
 
 class PatternConfig(Section):
@@ -102,6 +109,7 @@ class PatternConfig(Section):
         float,
         BeforeValidator(to_number),
         AfterValidator(non_negative_in("m", "a standard deviation")),
+        AfterValidator(at_most(MAX_LENGTH, "m", "lengths of a formation of ground robots")),
     ] = 0.0
     seed: Seed = 0
 

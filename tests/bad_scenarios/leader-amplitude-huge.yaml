@@ -1,5 +1,6 @@
-# expect: leader
-# amplitude * wavenumber * speed overflows: the leader's speed is not a finite number
+# expect: leader.amplitude
+# refused at the door (it and the wavenumber each): amplitude * wavenumber * speed
+# overflowed, and the leader's speed was not a finite number
 name: bad
 model: l-psi
 duration: 40.0
