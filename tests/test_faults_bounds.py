@@ -158,6 +158,16 @@ def test_a_bomb_under_a_key_is_refused_at_once(tmp_path, capsys):
     _refused(tmp_path, capsys, text, "yaml")
 
 
+def test_a_large_document_without_aliases_is_not_blamed_on_them(tmp_path, capsys):
+    # 5000 waypoints: too many values, and no alias in sight; the message says which key.
+    points = ", ".join(f"[{i}, 0]" for i in range(5000))
+    old = "{path: circle, center: [0, 0], radius: 0.8, rate: 0.5, phase: 0}"
+    text = FIG2.replace(old, f"{{path: waypoints, points: [{points}], speed: 0.5}}")
+    line = _refused(tmp_path, capsys, text, "yaml")
+    assert "aliases" not in line
+    assert "holds more than 10000 values (the largest key: leader," in line
+
+
 def test_a_few_aliases_are_fine():
     text = FIG2.replace("S: [1, 1], K: [0.8, 0.8]", "S: &w [0.8, 0.8], K: *w")
     assert load_scenario_text(text).mpc.K == (0.8, 0.8)

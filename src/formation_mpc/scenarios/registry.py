@@ -63,21 +63,43 @@ def _expanded_size(node: yaml.Node, sizes: dict[int, int], open_: set[int]) -> i
     return total
 
 
+def _too_large(node: yaml.Node, sizes: dict[int, int], aliases: bool) -> str:
+    """Why a document is refused as too large: how, and its largest top-level key."""
+    how = (
+        "expands to more than {n} values through its aliases (&name / *name)"
+        if aliases
+        else "holds more than {n} values"
+    ).format(n=MAX_YAML_NODES)
+    largest = ""
+    if isinstance(node, yaml.MappingNode) and node.value:
+        key, value = max(node.value, key=lambda kv: sizes.get(id(kv[1]), 0))
+        if isinstance(key, yaml.ScalarNode):
+            count = sizes.get(id(value), 0)
+            shown = f"more than {MAX_YAML_NODES}" if count > MAX_YAML_NODES else str(count)
+            largest = f" (the largest key: {key.value}, {shown} values)"
+    return f"the document {how}{largest}; a scenario holds a few hundred"
+
+
 class _StrictLoader(yaml.SafeLoader):
     """PyYAML's safe loader, refusing a key given twice and aliases that expand too far."""
 
     def compose_document(self) -> yaml.Node:
         """The document's node graph, refused if its aliases expand past the limit."""
         node: yaml.Node = super().compose_document()
-        if node is not None and _expanded_size(node, {}, set()) > MAX_YAML_NODES:
+        sizes: dict[int, int] = {}
+        if node is not None and _expanded_size(node, sizes, set()) > MAX_YAML_NODES:
             raise yaml.composer.ComposerError(
-                None,
-                None,
-                f"the document expands to more than {MAX_YAML_NODES} values through its "
-                "aliases (&name / *name); a scenario holds a few hundred",
-                node.start_mark,
+                None, None, _too_large(node, sizes, self.anchors_seen), node.start_mark
             )
         return node
+
+    def compose_node(self, parent: yaml.Node | None, index: Any) -> yaml.Node:
+        """As PyYAML's, counting the anchors the document defines."""
+        if self.check_event(yaml.AliasEvent):
+            self.anchors_seen = True
+        return super().compose_node(parent, index)
+
+    anchors_seen = False
 
     def construct_mapping(self, node: yaml.MappingNode, deep: bool = False) -> dict[Any, Any]:
         if not isinstance(node, yaml.MappingNode):
