@@ -1063,3 +1063,18 @@ _YAML_BITS = [
     "!!set ",
     "~",
 ]
+
+
+@pytest.mark.parametrize(
+    ("weights", "message"),
+    [
+        ("[1, 0, 0]", "mpc.rate_weight: expected at most 2 values, got 3"),
+        ("[1]", "mpc.rate_weight: too few values: item [1] is missing"),
+    ],
+)
+def test_a_list_of_the_wrong_length_is_said_so_in_plain_words(weights, message) -> None:
+    doc = _raw_registered("paper-fig2")
+    doc["mpc"]["rate_weight"] = yaml.safe_load(weights)
+    with pytest.raises(ScenarioError) as info:
+        load_scenario_text(yaml.safe_dump(doc), "w.yaml")
+    assert str(info.value) == f"w.yaml: {message}"

@@ -121,6 +121,9 @@ def _convert(root: type[BaseModel], err: Mapping[str, Any]) -> list[tuple[str, s
                 f"keys must be text, got {describe(value)}",
             )
         ]
+    if kind == "missing" and loc and isinstance(loc[-1], int):  # a fixed-length list
+        base, _ = _locate(root, loc[:-1])
+        return [(base or "scenario", f"too few values: item [{loc[-1]}] is missing")]
     field, parent = _locate(root, loc)
     if kind == PROBLEMS_KIND:
         return [(_join(field, sub), msg) for sub, msg in ctx.get("problems", ())]
@@ -158,6 +161,10 @@ def _convert(root: type[BaseModel], err: Mapping[str, Any]) -> list[tuple[str, s
         "list_type": f"expected a list, got {describe(value)}",
         "string_type": f"expected text, got {describe(value)}",
         "bool_type": f"expected true or false, got {describe(value)}",
+        "too_long": f"expected at most {ctx.get('max_length')} values, "
+        f"got {ctx.get('actual_length')}",
+        "too_short": f"expected at least {ctx.get('min_length')} values, "
+        f"got {ctx.get('actual_length')}",
     }
     if kind in messages:
         return [(field or "scenario", messages[kind])]
