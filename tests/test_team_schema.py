@@ -442,6 +442,12 @@ def test_bad_team_followers(followers: list[Any], field: str, fragment: str) -> 
             "f1's hand point starts 0.0000 m from the leader's position",
         ),
         (
+            # Robots on top of each other with no jitter: the spacing did it, not the offset.
+            {"followers": None, "pattern": {"type": "wedge", "n": 3, "spacing": 1e-9}},
+            "pattern.spacing",
+            "f2's hand point starts 0.0000 m from f1's hand point",
+        ),
+        (
             {"obstacles": [{"center": [0, 3], "radus": 0.5}]},
             "obstacles[0].radus",
             "unknown key 'radus'; did you mean 'radius'? allowed: center, radius",

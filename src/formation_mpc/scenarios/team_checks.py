@@ -226,7 +226,11 @@ def pattern_fits(pattern: PatternConfig | None, data: Mapping[str, Any]) -> Patt
     linked = ["leader" in lk.refs for lk in links]
 
     def field(i: int, kind: str) -> str:
-        return "jitter" if kind == "pair" and pattern.jitter > 0 else "start_offset"
+        # Two robots on top of each other: the jitter put them there, or (the offset moves
+        # all alike) the spacing; one on the leader or in an obstacle: where they start.
+        if kind == "pair":
+            return "jitter" if pattern.jitter > 0 else "spacing"
+        return "start_offset"
 
     problems = start_problems(
         names,
