@@ -329,6 +329,22 @@ def test_run_set_refuses_a_bad_value_naming_the_field(tmp_path, capsys, change, 
     assert not (out / "trajectory.csv").exists()
 
 
+@pytest.mark.parametrize(
+    ("change", "message"),
+    [
+        ("followers[5].pose=[0, 0, 0]", "--set followers[5].pose: cannot set: no list item [5]"),
+        ("followers[-1].pose=[0, 0, 0]", "--set followers[-1].pose: cannot set: list items are "
+         "counted from [0]"),
+        ("mpc..horizon=1", "--set mpc..horizon: cannot set: an empty name between dots"),
+    ],
+)  # fmt: skip
+def test_a_set_path_that_cannot_be_set_names_the_file_and_the_option(tmp_path, capsys, change,
+                                                                     message):  # fmt: skip
+    out = tmp_path / "r"
+    assert main(["run", "paper-fig2", "--out", str(out), "--quiet", "--set", change]) == 2
+    assert capsys.readouterr().err.startswith(f"error: paper-fig2: {message}")
+
+
 def test_the_time_left_is_paced_from_the_first_step_on(monkeypatch):
     from types import SimpleNamespace
 

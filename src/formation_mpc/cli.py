@@ -170,7 +170,16 @@ def _overrides(pairs: Sequence[str]) -> dict[str, Any]:
 def _load_with_overrides(ref: str, pairs: Sequence[str] | None) -> Scenario:
     """The scenario ``ref`` with the ``--set`` changes applied and validated like the file."""
     sc = _load(ref)
-    return sc.replace(_overrides(pairs)) if pairs else sc
+    if not pairs:
+        return sc
+    try:
+        return sc.replace(_overrides(pairs))
+    except ScenarioError as exc:
+        if exc.source is not None:
+            raise
+        # A path that cannot be set names the option it came from, and the file.
+        problems = [(f if f.startswith("--set") else f"--set {f}", m) for f, m in exc.problems]
+        raise ScenarioError(problems, ref) from None
 
 
 def _cmd_run(args: argparse.Namespace) -> int:

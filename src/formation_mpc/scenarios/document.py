@@ -201,9 +201,7 @@ class Scenario(Section):
         tuple[ObstacleConfig, ...] | None,
         BeforeValidator(sequence_or_none),
         AfterValidator(_not_too_many_obstacles),
-    ] = (
-        Field(default=None, validate_default=True)
-    )
+    ] = Field(default=None, validate_default=True)
     pattern: PatternConfig | None = Field(default=None, validate_default=True)
     followers: Annotated[tuple[FollowerConfig, ...] | None, BeforeValidator(sequence_or_none)] = (
         Field(default=None, validate_default=True)
@@ -504,6 +502,11 @@ _TOKEN = re.compile(r"\[(\d+)\]|([^.\[\]]+)")
 
 def _set_path(doc: dict[str, Any], key: str, value: Any) -> None:
     """Set ``value`` at the dotted path ``key`` of ``doc`` (``__`` also separates)."""
+    dotted = key.replace("__", ".")
+    if "" in re.sub(r"\[[^\]]*\]", "", dotted).split("."):
+        raise ScenarioError([(key, "cannot set: an empty name between dots")])
+    if re.search(r"\[\s*-", dotted):
+        raise ScenarioError([(key, "cannot set: list items are counted from [0]; no [-1]")])
     tokens: list[str | int] = []
     for index, name in _TOKEN.findall(key.replace("__", ".")):
         if index:
