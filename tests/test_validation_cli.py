@@ -71,13 +71,17 @@ def test_validate_accepts_all_registered_scenarios_at_once(
     assert err == ""
 
 
-def test_validate_stops_at_the_first_bad_file(capsys: pytest.CaptureFixture[str]) -> None:
+def test_validate_checks_every_file_and_exits_2_if_one_is_bad(
+    capsys: pytest.CaptureFixture[str],
+) -> None:
     bad = BAD_DIR / "ll-pattern-impossible.yaml"
-    assert main(["validate", "paper-fig2", str(bad), "paper-fig3"]) == 2
+    other = BAD_DIR / "d-not-positive.yaml"
+    assert main(["validate", "paper-fig2", str(bad), "paper-fig3", str(other)]) == 2
     out, err = capsys.readouterr()
-    assert out.startswith("paper-fig2: ok")
-    assert "paper-fig3" not in out
+    # The good files after a bad one are checked too, and each bad one gets its lines.
+    assert [line.split(":")[0] for line in out.splitlines()] == ["paper-fig2", "paper-fig3"]
     assert f"error: {bad}: formation.l_jk: " in err
+    assert f"error: {other}: robot.d: " in err
 
 
 def test_disturbed_scenario_file_validates(

@@ -118,14 +118,24 @@ def _cmd_list(args: argparse.Namespace) -> int:
 
 
 def _cmd_validate(args: argparse.Namespace) -> int:
+    """Check every file given (a bad one does not stop the others); 2 if any is refused."""
+    refused = False
     for ref in args.scenarios:
-        sc = _load(ref)
+        try:
+            sc = _load(ref)
+        except (ScenarioError, ConfigurationError, FileNotFoundError, ValueError) as exc:
+            if args.debug or len(args.scenarios) == 1:
+                raise
+            for line in _error_lines(exc):
+                print(line, file=sys.stderr)
+            refused = True
+            continue
         n = _warn_feasibility(sc, ref)
         extra = f", {n} feasibility warning(s)" if n else ""
         print(
             f"{ref}: ok ({sc.name}, model {sc.model}, {len(sc.follower_names)} follower(s){extra})"
         )
-    return EXIT_OK
+    return EXIT_USAGE if refused else EXIT_OK
 
 
 def _note_long_run(sc: Scenario) -> None:
