@@ -164,6 +164,24 @@ def test_robustness_of_a_team_runs_the_team_cases(tmp_path, capsys):
     assert "closest robots (m)" in table
 
 
+def test_robustness_says_the_file_s_own_disturbances_are_not_used(tmp_path, capsys):
+    sc = tmp_path / "team.yaml"
+    text = (ROOT / "src/formation_mpc/scenarios/data/team-paper-fig2.yaml").read_text()
+    sc.write_text(text.replace("duration: 40.0", "duration: 1.0") + "disturbances: {seed: 3}\n")
+    out = tmp_path / "rob"
+    assert main(["robustness", str(sc), "--out", str(out), "--quiet"]) == 0
+    assert "note: the scenario's own disturbances are not used" in capsys.readouterr().err
+    table = (out / "robustness.md").read_text()
+    assert "Note: the scenario's own disturbances are not used" in table
+
+
+def test_robustness_refuses_a_negative_seed_naming_the_option(capsys):
+    with pytest.raises(SystemExit) as info:
+        main(["robustness", "paper-fig2", "--seed", "-1"])
+    assert info.value.code == 2
+    assert "argument --seed: a whole number >= 0, got -1" in capsys.readouterr().err
+
+
 def test_team_pattern_that_cannot_turn_is_warned(tmp_path, capsys):
     f = tmp_path / "tight.yaml"
     f.write_text(

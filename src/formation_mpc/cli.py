@@ -37,7 +37,7 @@ import yaml
 
 from formation_mpc import __version__
 from formation_mpc.apps.paper import reproduce_paper
-from formation_mpc.apps.robustness import robustness_table
+from formation_mpc.apps.robustness import disturbances_note, robustness_table
 from formation_mpc.apps.run import (
     LONG_RUN_STEPS,
     StopRequests,
@@ -274,8 +274,22 @@ def _cmd_paper(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def _seed(text: str) -> int:
+    """``--seed``: a whole number >= 0 (argparse names the option in its message)."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"a whole number >= 0, got {text!r}") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"a whole number >= 0, got {value}")
+    return value
+
+
 def _cmd_robustness(args: argparse.Namespace) -> int:
     sc = _load(args.scenario)
+    note = disturbances_note(sc)
+    if note:
+        print(f"note: {note}", file=sys.stderr)
     out = Path(args.out) if args.out else Path("results") / sc.name / "robustness"
     path = robustness_table(
         sc,
@@ -402,7 +416,9 @@ def _add_table_parsers(sub: argparse._SubParsersAction, common: argparse.Argumen
     )
     s.add_argument("scenario", metavar="SCENARIO", help="a registered name or a YAML path")
     s.add_argument("--out", help="output folder (default results/<name>/robustness)")
-    s.add_argument("--seed", type=int, default=0, help="seed of the disturbances (default 0)")
+    s.add_argument(
+        "--seed", type=_seed, default=0, help="seed of the disturbances (default 0), >= 0"
+    )
     s.add_argument("--controller", default="mpc", choices=["mpc", "fl"])
     s.add_argument("--quiet", action="store_true", help="no progress lines")
     s.set_defaults(func=_cmd_robustness)

@@ -25,6 +25,7 @@ __all__ = [
     "TEAM_ROBUSTNESS_CASES",
     "RobustnessCase",
     "cases_for",
+    "disturbances_note",
     "robustness_table",
 ]
 
@@ -160,7 +161,9 @@ def robustness_table(
         except KeyboardInterrupt as exc:
             stopped = stop_reason(exc, stops)
         with stops.writing():
-            text = _table(scenario.name, controller, seed, rows, stopped)
+            text = _table(
+                scenario.name, controller, seed, rows, stopped, disturbances_note(scenario)
+            )
             atomic_write_text(out_dir / "robustness.md", text)
             atomic_write_text(out_dir / "robustness.json", json.dumps(rows, indent=2) + "\n")
     path = out_dir / "robustness.md"
@@ -190,14 +193,31 @@ def _run_case(
         )
 
 
+def disturbances_note(scenario: Scenario) -> str:
+    """What the table says of the scenario's own ``disturbances``: they are not used."""
+    if scenario.disturbances == type(scenario.disturbances)():
+        return ""
+    return (
+        "the scenario's own disturbances are not used: each row runs its case's alone "
+        "(the first none), with the table's seed"
+    )
+
+
 def _table(
-    name: str, controller: str, seed: int, rows: list[dict[str, Any]], stopped: str = ""
+    name: str,
+    controller: str,
+    seed: int,
+    rows: list[dict[str, Any]],
+    stopped: str = "",
+    note: str = "",
 ) -> str:
     """The Markdown table of the cases' rows (the first is the clean run)."""
     clean = rows[0] if rows else {"rms_l": 0.0, "rms_psi": 0.0}
     lines = [f"# Robustness of {name} ({controller}, seed {seed})", ""]
     if stopped:
         lines += [f"**Interrupted** ({stopped}): the table lists the cases that finished.", ""]
+    if note:
+        lines += [f"Note: {note}.", ""]
     team = any(r.get("min_separation") is not None for r in rows)
     lines += [
         "| case | RMS l~ (m) | RMS psi~ (rad) | x clean (l, psi) | last 10 s max l~ (m) "
