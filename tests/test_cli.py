@@ -7,6 +7,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import yaml
 
 from formation_mpc.cli import main
 from formation_mpc.results import read_trajectory
@@ -173,6 +174,24 @@ def test_robustness_says_the_file_s_own_disturbances_are_not_used(tmp_path, caps
     assert "note: the scenario's own disturbances are not used" in capsys.readouterr().err
     table = (out / "robustness.md").read_text()
     assert "Note: the scenario's own disturbances are not used" in table
+
+
+@pytest.mark.parametrize(("samples", "noted"), [(4, True), (80, False)])
+def test_a_recording_shorter_than_the_run_is_noted(tmp_path, capsys, samples, noted):
+    # 4 samples 0.5 s apart end at 1.5 s, before the 10 s run and its 2 s horizon; 80 at
+    # 39.5 s cover it.
+    t = np.arange(samples) * 0.5
+    rows = "\n".join(f"{a},{0.2 * a},{0.1 * np.sin(a)}" for a in t)
+    (tmp_path / "rec.csv").write_text("t,x,y\n" + rows + "\n")
+    doc = yaml.safe_load((ROOT / "src/formation_mpc/scenarios/data/paper-fig2.yaml").read_text())
+    doc.update(duration=10.0, leader={"path": "csv", "file": "rec.csv"})
+    doc["followers"][0]["pose"] = [-1.0, 0.0, 0.0]
+    path = tmp_path / "rec.yaml"
+    path.write_text(yaml.safe_dump(doc))
+    assert main(["validate", str(path)]) == 0
+    err = capsys.readouterr().err
+    assert ("leader: the recording ends at 1.5 s" in err) is noted
+    assert ("drives straight on at its last velocity" in err) is noted
 
 
 def test_robustness_refuses_a_negative_seed_naming_the_option(capsys):

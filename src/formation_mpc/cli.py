@@ -25,6 +25,7 @@ import argparse
 import contextlib
 import json
 import logging
+import math
 import os
 import sys
 import time
@@ -69,13 +70,33 @@ def _load(ref: str) -> Scenario:
 
 
 def _warn_feasibility(sc: Scenario, source: str) -> int:
-    """Print where a team's pattern cannot be held along the leader's path; return the count."""
+    """Print where a team's pattern cannot be held along the leader's path; return the count.
+
+    Also notes a recorded leader that ends before the run (and its last horizon) does.
+    """
+    _note_recording_end(sc, source)
     if not sc.is_team:
         return 0
     warnings = sc.feasibility_warnings()
     for w in warnings:
         print(f"warning: {source}: {w.message}{_spans_note(w.spans)}", file=sys.stderr)
     return len(warnings)
+
+
+def _note_recording_end(sc: Scenario, source: str) -> None:
+    """A ``csv`` leader whose samples end before the run needs them: say what happens then."""
+    if getattr(sc.leader, "path", None) != "csv":
+        return
+    leader = sc.build_leader()
+    end = float(getattr(leader, "t", (math.inf,))[-1])
+    needed = sc.duration + sc.mpc.horizon
+    if end < needed:
+        print(
+            f"note: {source}: leader: the recording ends at {end:g} s, and the run needs the "
+            f"leader up to {needed:g} s (duration {sc.duration:g} s and the {sc.mpc.horizon:g} s "
+            "horizon); after its last sample the leader drives straight on at its last velocity",
+            file=sys.stderr,
+        )
 
 
 def _spans_note(spans: tuple[tuple[float, float], ...]) -> str:
