@@ -128,10 +128,30 @@ def test_parts_left_by_a_killed_run_are_merged(reference, tmp_path):
     out = tmp_path / "out"
     (out / "parts").mkdir(parents=True)
     shutil.copy(summary.table, out / "parts" / "0123456789abcdef.parquet")  # no table yet
+    shutil.copy(summary.out_dir / "study.json", out)  # written before the first batch
     resumed = run_study(write_study(tmp_path), serial=True, out=out, quiet=True, plot=False)
     assert resumed.ran == 0 and resumed.skipped == len(expected)
     assert read_rows(resumed.table) == expected
     assert not (out / "parts").exists()
+
+
+def test_checking_many_cells_is_announced(reference, monkeypatch):
+    from formation_mpc.sweeps import cells as cells_module
+
+    summary, _ = reference
+    monkeypatch.setattr(cells_module, "PROGRESS_MIN_CELLS", 8)  # as if it were a large study
+    lines = []
+    run_study(
+        summary.out_dir.parent / "small.yaml",
+        serial=True,
+        out=summary.out_dir,
+        plot=False,
+        echo=lines.append,
+    )
+    assert lines[:2] == [
+        "checking 8 cells before running any",
+        "small: 8 cells x mpc, fl, all valid",
+    ]
 
 
 def test_local_cluster_gives_the_serial_rows(reference, tmp_path):
@@ -152,6 +172,90 @@ def test_another_base_in_the_same_folder_is_refused(reference, tmp_path):
         )
         == 2
     )
+
+
+def snapshot(folder):
+    """Every file of a folder with its bytes."""
+    return {p: p.read_bytes() for p in sorted(folder.rglob("*")) if p.is_file()}
+
+
+@pytest.mark.parametrize(
+    ("spoil", "problem"),
+    [
+        (lambda meta: meta.write_text('{"base": '), "not readable (Expecting value"),
+        (lambda meta: meta.unlink(), "missing, but"),
+        (lambda meta: meta.write_text("[]"), "records no fingerprint"),
+    ],
+    ids=["corrupt", "missing", "no-fingerprint"],
+)
+@pytest.mark.parametrize("rows_in", ["table", "parts"])
+def test_rows_without_a_readable_study_json_are_refused(
+    reference, tmp_path, capsys, spoil, problem, rows_in
+):
+    summary, _ = reference
+    out = tmp_path / "out"
+    shutil.copytree(summary.out_dir, out)
+    if rows_in == "parts":  # as a killed run leaves them
+        (out / "parts").mkdir()
+        (out / "table.parquet").rename(out / "parts" / "0123456789abcdef.parquet")
+    spoil(out / "study.json")
+    before = snapshot(out)
+    other = write_study(tmp_path, STUDY.replace("duration: 2.0", "duration: 4.0"))
+    assert cli(["sweep", str(other), "--serial", "--quiet", "--no-plot", "--out", str(out)]) == 2
+    (line,) = capsys.readouterr().err.splitlines()
+    assert line.startswith(f"error: {out / 'study.json'}: {problem}")
+    assert "restore it, or delete the folder (or give another --out) to start afresh" in line
+    assert snapshot(out) == before  # nothing deleted, nothing rewritten
+
+
+@pytest.mark.parametrize("where", ["table.parquet", "parts/0123456789abcdef.parquet"])
+def test_an_unreadable_table_is_refused(reference, tmp_path, capsys, where):
+    summary, _ = reference
+    out = tmp_path / "out"
+    shutil.copytree(summary.out_dir, out)
+    bad = out / where
+    bad.parent.mkdir(exist_ok=True)
+    bad.write_bytes(b"PAR1 not a table")
+    before = snapshot(out)
+    path = write_study(tmp_path)
+    assert cli(["sweep", str(path), "--serial", "--quiet", "--no-plot", "--out", str(out)]) == 2
+    (line,) = capsys.readouterr().err.splitlines()
+    assert line.startswith(f"error: {bad}: not a readable Parquet table (")
+    assert line.endswith("delete it to run its rows again, or give another --out")
+    assert snapshot(out) == before
+
+
+@pytest.mark.parametrize(
+    ("axes", "message"),
+    [
+        (
+            "axes: {formation.l_ij: {linspace: {start: 0.4, stop: 0.5, num: 1000000000}}}",
+            "axes.'formation.l_ij'.linspace.num: at most 100000 values, got 1000000000",
+        ),
+        (
+            "axes:\n"
+            + "".join(
+                f"  {k}: {{linspace: {{start: 0.4, stop: 0.5, num: 1000}}}}\n"
+                for k in ("formation.l_ij", "robot.d", "mpc.horizon")
+            ),
+            "axes: 1000000000 cells (1000 x 1000 x 1000), at most 100000",
+        ),
+        (
+            "samples: {method: lhs, n: 100000000, axes: {start.x: {low: -1, high: 1}}}",
+            "samples.n: at most 100000 samples, got 100000000",
+        ),
+        (
+            "samples: {method: lhs, n: 2, seed: -1, axes: {start.x: {low: -1, high: 1}}}",
+            "samples.seed: must be a whole number >= 0, got -1",
+        ),
+    ],
+    ids=["linspace-num", "cells", "samples-n", "seed"],
+)
+def test_bad_sizes_and_seeds_name_the_file_and_field(tmp_path, capsys, axes, message):
+    path = write_study(tmp_path, f"base: paper-fig2\n{axes}\n", name="big.yaml")
+    assert cli(["sweep", str(path), "--serial", "--quiet", "--out", str(tmp_path / "o")]) == 2
+    assert capsys.readouterr().err.splitlines() == [f"error: {path}: {message}"]
+    assert not (tmp_path / "o").exists()
 
 
 def test_command_exit_codes(tmp_path, capsys, monkeypatch):

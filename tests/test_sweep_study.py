@@ -73,6 +73,68 @@ def test_bad_grids_are_refused(grid, words):
     assert words in p[1]
 
 
+def refuse_expanding(monkeypatch):
+    """Make expanding a grid fail: sizes must be checked from the specs alone."""
+    from formation_mpc.sweeps.study import LinspaceSpec, RangeSpec
+
+    def boom(self):
+        raise AssertionError("a grid was expanded")
+
+    monkeypatch.setattr(LinspaceSpec, "expand", boom)
+    monkeypatch.setattr(RangeSpec, "expand", boom)
+
+
+def test_a_huge_linspace_is_refused_before_it_is_made(monkeypatch):
+    refuse_expanding(monkeypatch)
+    found = problems(axes={"robot.d": {"linspace": {"start": 0.1, "stop": 0.2, "num": 10**9}}})
+    assert found == [("axes.'robot.d'.linspace.num", "at most 100000 values, got 1000000000")]
+
+
+def test_the_cells_are_counted_not_made(monkeypatch):
+    axes = {
+        k: {"linspace": {"start": 0.1, "stop": 0.2, "num": 1000}}
+        for k in ("robot.d", "formation.l_ij")
+    }
+    axes["start"] = {
+        "relative": {
+            "x": {"values": [0, 1]},
+            "y": {"range": {"start": 0, "stop": 1, "step": 0.25}},
+        }
+    }
+    found = problems(axes=axes)
+    assert found == [("axes", "10000000 cells (1000 x 1000 x 2 x 5 x 1), at most 100000")]
+    s = study(axes={"robot.d": axes["robot.d"], "start": axes["start"]})
+    refuse_expanding(monkeypatch)
+    assert s.grid_sizes() == [1000, 2, 5, 1] and s.cell_count() == 10000
+
+
+def test_samples_are_bounded_alone_and_with_the_grid():
+    sampled = {"start.x": {"low": -1, "high": 1}}
+    found = problems(samples={"method": "lhs", "n": 10**8, "axes": sampled})
+    assert found == [("samples.n", "at most 100000 samples, got 100000000")]
+    found = problems(
+        axes={"robot.d": {"values": [0.1, 0.2, 0.3]}},
+        samples={"method": "random", "n": 40000, "axes": sampled},
+    )
+    assert found == [("samples.n", "120000 cells (3 grid points x 40000 samples), at most 100000")]
+    assert study(samples={"method": "lhs", "n": 100000, "axes": sampled}).cell_count() == 100000
+
+
+@pytest.mark.parametrize(
+    ("seed", "message"),
+    [
+        (-1, "must be a whole number >= 0, got -1"),
+        (True, "expected a whole number >= 0, got True"),
+        (1.5, "fractional part"),
+    ],
+)
+def test_a_bad_seed_names_its_field(seed, message):
+    (p,) = problems(
+        samples={"method": "lhs", "n": 2, "seed": seed, "axes": {"start.x": {"low": 0, "high": 1}}}
+    )
+    assert p[0] == "samples.seed" and message in p[1]
+
+
 def test_unknown_controller_and_sample_method():
     found = problems(controllers=["mpc", "pid"], samples={"method": "sobol", "n": 3, "axes": {}})
     fields = [f for f, _ in found]
@@ -114,6 +176,44 @@ def test_every_bad_cell_is_listed(tmp_path):
     assert text.count("cell {") >= 3
     assert "robot.v_max: -1" in text and "mpc.max_iterations: 0" in text
     assert str(path) in text
+
+
+class Recorder:
+    """A progress that records what it is told."""
+
+    def __init__(self):
+        self.calls = []
+
+    def start(self, total, done):
+        self.calls.append(("start", total, done))
+
+    def advance(self, rows, failed):
+        self.calls.append(("advance", rows, failed))
+
+    def stop(self):
+        self.calls.append(("stop",))
+
+
+def test_checking_the_cells_reports_progress(monkeypatch):
+    from formation_mpc.sweeps import cells as cells_module
+
+    s = study(duration=2.0, axes={"mpc.horizon": {"values": [1.0, 0.4, 0.3, 2.0, 0.5]}})
+    base = load_base(s, None)
+    quiet = Recorder()
+    build_cells(study(duration=2.0, axes={"mpc.horizon": {"values": [1.0]}}), base, progress=quiet)
+    assert quiet.calls == []  # a small study is checked in a moment: no bar
+    monkeypatch.setattr(cells_module, "PROGRESS_MIN_CELLS", 1)
+    monkeypatch.setattr(cells_module, "PROGRESS_EVERY", 2)
+    seen = Recorder()
+    with pytest.raises(StudyError):  # 0.3 and 0.5 are no multiples of the 0.2 s step
+        build_cells(s, base, progress=seen)
+    assert seen.calls == [
+        ("start", 5, 0),
+        ("advance", 2, 0),
+        ("advance", 2, 1),
+        ("advance", 1, 1),
+        ("stop",),
+    ]
 
 
 def test_base_relative_to_the_study_file(tmp_path):

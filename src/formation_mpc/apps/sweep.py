@@ -2,7 +2,9 @@
 
 Exit status of the command: 0 when every row completed, 1 when some cells failed to run
 (their rows are written, with the reason), 2 for a bad study (every problem listed, one a
-line) or a missing ``sweep`` extra, 130 when interrupted (the finished batches are kept).
+line), a results folder whose rows cannot be reused (its ``study.json`` missing or
+unreadable, a table that is not one) or a missing ``sweep`` extra, 130 when interrupted
+(the finished batches are kept).
 """
 
 from __future__ import annotations
@@ -14,6 +16,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from formation_mpc.core.errors import ResultsError
 from formation_mpc.plots.study import plot_heatmaps, plot_region, plot_share
 from formation_mpc.sweeps import (
     DaskOptions,
@@ -26,7 +29,7 @@ from formation_mpc.sweeps import (
     run_prepared,
     share_estimate,
 )
-from formation_mpc.sweeps.progress import make_progress
+from formation_mpc.sweeps.progress import NoProgress, Progress, make_progress
 from formation_mpc.sweeps.study import START_COLUMNS
 
 __all__ = ["StudySummary", "add_sweep_parser", "run_study", "study_figures"]
@@ -137,6 +140,32 @@ def _shares(table: Path, controllers: Sequence[str]) -> list[ShareEstimate]:
     return out
 
 
+class _Announce(NoProgress):
+    """Says once how many cells are being checked (where no live bar can be shown)."""
+
+    def __init__(self, echo: Callable[[str], None]) -> None:
+        self._echo = echo
+
+    def start(self, total: int, done: int) -> None:
+        """One line: the number of cells."""
+        self._echo(f"checking {total} cells before running any")
+
+
+def _checking_progress(quiet: bool, echo: Callable[[str], None]) -> Progress:
+    """What reports a large study's checking of its cells.
+
+    A bar on a terminal (cleared when done), else one line; nothing when ``quiet``.
+    """
+    if quiet:
+        return NoProgress()
+    if not sys.stderr.isatty():
+        return _Announce(echo)
+    try:
+        return make_progress("checking cells", quiet, unit="cells", failed="bad", transient=True)
+    except MissingSweepExtraError:  # said when the study runs, after its own problems
+        return _Announce(echo)
+
+
 def run_study(
     path: str | Path,
     *,
@@ -171,10 +200,12 @@ def run_study(
 
     Raises:
         StudyError: A bad study (nothing is run).
+        ResultsError: The results folder holds rows that cannot be reused (nothing is run
+            and nothing in it changed).
         MissingSweepExtraError: The ``sweep`` extra is not installed.
         KeyboardInterrupt: Stopped; the batches that finished are in the table.
     """
-    prepared = prepare_study(path)
+    prepared = prepare_study(path, progress=_checking_progress(quiet, echo))
     name = prepared.study.name
     if not quiet:
         kinds = ", ".join(prepared.study.controllers)
@@ -233,6 +264,11 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
             raise
         for line in str(exc).splitlines():
             print(f"error: {line}", file=sys.stderr)
+        return EXIT_USAGE
+    except ResultsError as exc:
+        if getattr(args, "debug", False):
+            raise
+        print(f"error: {exc}", file=sys.stderr)
         return EXIT_USAGE
     except MissingSweepExtraError as exc:
         print(f"error: {exc}", file=sys.stderr)

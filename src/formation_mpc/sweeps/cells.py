@@ -22,6 +22,7 @@ import numpy as np
 
 from formation_mpc.core.errors import ScenarioError
 from formation_mpc.scenarios import Scenario, load_scenario
+from formation_mpc.sweeps.progress import NoProgress, Progress
 from formation_mpc.sweeps.study import (
     START_AXIS,
     START_COLUMNS,
@@ -33,6 +34,8 @@ from formation_mpc.sweeps.study import (
 )
 
 __all__ = [
+    "PROGRESS_EVERY",
+    "PROGRESS_MIN_CELLS",
     "Cell",
     "build_cells",
     "cell_id",
@@ -42,6 +45,13 @@ __all__ = [
     "sample_points",
     "world_to_relative",
 ]
+
+
+#: Studies of at least this many cells report their checking to the progress given (each
+#: cell's scenario is validated in full, about 2 ms, so 1000 cells take a few seconds).
+PROGRESS_MIN_CELLS = 1000
+#: Cells checked between two progress reports.
+PROGRESS_EVERY = 250
 
 
 @dataclass(frozen=True)
@@ -205,11 +215,17 @@ def _path_problems(study: Study, base: Scenario) -> list[tuple[str, str]]:
     return out
 
 
-def build_cells(study: Study, base: Scenario) -> list[Cell]:
+def build_cells(study: Study, base: Scenario, *, progress: Progress | None = None) -> list[Cell]:
     """Build and validate every cell of the study, before any runs.
 
     Grid points are crossed with the sampled points. A relative start pose is placed
     relative to the leader of the cell's own scenario (other axes may change the leader).
+
+    Args:
+        study: The validated study.
+        base: Its base scenario (:func:`load_base`).
+        progress: Told of the cells as they are checked (``advance(cells, bad)``), when
+            there are at least :data:`PROGRESS_MIN_CELLS`; default nowhere.
 
     Raises:
         StudyError: Listing every bad cell as ``cell {values}: field: problem``.
@@ -226,26 +242,39 @@ def build_cells(study: Study, base: Scenario) -> list[Cell]:
     if problems:
         raise StudyError(problems)
     memo: dict[str, list[float]] = {}
+    leader_columns = [c for c in study.axis_columns() if c.startswith("leader")]
+    # The base's leader, unless an axis moves it: then each cell's own (memoised).
+    base_pose = _leader_pose(base, memo) if has_start and not leader_columns else None
+    total = len(grid) * len(samples)
+    report = progress if progress is not None and total >= PROGRESS_MIN_CELLS else NoProgress()
     cells: list[Cell] = []
     seen: set[str] = set()
     bad: list[tuple[str, str]] = []
-    for g, s in itertools.product(grid, samples):
-        values = {**g, **s}
-        try:
-            leader_pose = None
-            if has_start:
-                touched = {k: v for k, v in values.items() if k.startswith("leader")}
-                leader_pose = _leader_pose(base.replace(touched) if touched else base, memo)
-            scenario = base.replace(_changes(values, start_index, leader_pose))
-        except ScenarioError as exc:
-            bad.extend((f"cell {_describe(values)}", f"{f}: {m}") for f, m in exc.problems)
-            continue
-        cid = cell_id(values)
-        if cid in seen:
-            continue
-        seen.add(cid)
-        steps = round(scenario.duration / scenario.mpc.step)
-        cells.append(Cell(cid, values, scenario.to_dict(), steps))
+    bad_now = 0  # bad cells since the last report
+    report.start(total, 0)
+    try:
+        for i, (g, s) in enumerate(itertools.product(grid, samples), 1):
+            values = {**g, **s}
+            try:
+                leader_pose = base_pose
+                if has_start and leader_columns:
+                    touched = {k: values[k] for k in leader_columns}
+                    leader_pose = _leader_pose(base.replace(touched), memo)
+                scenario = base.replace(_changes(values, start_index, leader_pose))
+            except ScenarioError as exc:
+                bad.extend((f"cell {_describe(values)}", f"{f}: {m}") for f, m in exc.problems)
+                bad_now += 1
+            else:
+                cid = cell_id(values)
+                if cid not in seen:
+                    seen.add(cid)
+                    steps = round(scenario.duration / scenario.mpc.step)
+                    cells.append(Cell(cid, values, scenario.to_dict(), steps))
+            if i % PROGRESS_EVERY == 0 or i == total:
+                report.advance((i - 1) % PROGRESS_EVERY + 1, bad_now)
+                bad_now = 0
+    finally:
+        report.stop()
     if bad:
         raise StudyError(bad)
     return cells

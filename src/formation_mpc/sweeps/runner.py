@@ -17,6 +17,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from formation_mpc.core.errors import ResultsError
 from formation_mpc.results.files import atomic_write_text
 from formation_mpc.scenarios import Scenario
 from formation_mpc.sweeps.cells import Cell, build_cells, load_base
@@ -27,6 +28,7 @@ from formation_mpc.sweeps.table import (
     finished_keys,
     merge_table,
     read_rows,
+    result_files,
     write_csv,
     write_part,
 )
@@ -84,25 +86,66 @@ class StudyRun:
     extra: dict[str, Path] = field(default_factory=dict)
 
 
-def prepare_study(path: str | Path) -> PreparedStudy:
+def prepare_study(path: str | Path, *, progress: Progress | None = None) -> PreparedStudy:
     """Load a study file, its base scenario, and build and validate all its cells.
+
+    Args:
+        path: The study file.
+        progress: Told of the cells as they are checked, in a study of many
+            (:func:`~formation_mpc.sweeps.cells.build_cells`); default nowhere.
 
     Raises:
         StudyError: Anything wrong with the file, its base or any cell (all listed, the
-            file named as their source).
+            file named as their source). A study of too many cells is refused from its
+            sizes, before any cell is made.
     """
     source = str(path)
     study = load_study(path)
     try:
         base = load_base(study, Path(path).parent)
-        cells = build_cells(study, base)
+        cells = build_cells(study, base, progress=progress)
     except StudyError as exc:
         raise StudyError(exc.problems, source) from None
     return PreparedStudy(study, base, cells, source)
 
 
-def _check_folder(prepared: PreparedStudy, out_dir: Path) -> None:
-    """Refuse a folder whose table came from another base scenario; else record ours."""
+def _recorded(meta_path: Path) -> tuple[str | None, str | None]:
+    """``(fingerprint, problem)`` of a folder's ``study.json``: what it records, or why not."""
+    if not meta_path.is_file():
+        return None, "missing"
+    try:
+        old = json.loads(meta_path.read_text(encoding="utf-8"))
+    except (OSError, ValueError) as exc:
+        detail = " ".join(str(exc).split()) or type(exc).__name__
+        return None, f"not readable ({detail})"
+    fingerprint = old.get("fingerprint") if isinstance(old, dict) else None
+    if not isinstance(fingerprint, str):
+        return None, "records no fingerprint of the base scenario"
+    return fingerprint, None
+
+
+def _held(files: Sequence[Path]) -> str:
+    """The rows' files of a folder in words: ``table.parquet and 2 part files``."""
+    parts = sum(p.name != "table.parquet" for p in files)
+    words = ["table.parquet"] if len(files) > parts else []
+    if parts:
+        words.append(f"{parts} part file{'s' if parts > 1 else ''} (parts/)")
+    return " and ".join(words)
+
+
+def _check_folder(prepared: PreparedStudy, out_dir: Path) -> dict[str, Any]:
+    """Refuse a folder whose rows came from another base scenario, or cannot be told to.
+
+    Rows already in the folder are reused only when its ``study.json`` says they were
+    computed from this base scenario (and duration). Nothing is written here.
+
+    Returns:
+        What ``study.json`` is to record (:func:`_write_meta`).
+
+    Raises:
+        StudyError: The folder's rows are of another base scenario or duration.
+        ResultsError: The folder holds rows but its ``study.json`` is missing or unreadable.
+    """
     meta_path = out_dir / "study.json"
     meta = {
         "format": FORMAT_VERSION,
@@ -113,24 +156,33 @@ def _check_folder(prepared: PreparedStudy, out_dir: Path) -> None:
         "axes": prepared.study.axis_columns(),
         "controllers": list(prepared.study.controllers),
     }
-    if meta_path.is_file():
-        try:
-            old = json.loads(meta_path.read_text(encoding="utf-8"))
-        except ValueError:
-            old = {}
-        if old.get("fingerprint") not in (None, meta["fingerprint"]):
-            raise StudyError(
-                [
-                    (
-                        "base",
-                        f"{out_dir} holds a table of another base scenario or duration; "
-                        "give another --out, or remove that folder",
-                    )
-                ],
-                prepared.source,
-            )
+    fingerprint, problem = _recorded(meta_path)
+    held = result_files(out_dir)
+    if held and problem is not None:
+        raise ResultsError(
+            str(meta_path),
+            f"{problem}, but {out_dir} holds rows of an earlier run ({_held(held)}); study.json "
+            "records what they were computed from, so they cannot be reused without it: "
+            "restore it, or delete the folder (or give another --out) to start afresh",
+        )
+    if fingerprint not in (None, meta["fingerprint"]):
+        raise StudyError(
+            [
+                (
+                    "base",
+                    f"{out_dir} holds a table of another base scenario or duration; "
+                    "give another --out, or remove that folder",
+                )
+            ],
+            prepared.source,
+        )
+    return meta
+
+
+def _write_meta(out_dir: Path, meta: dict[str, Any]) -> None:
+    """Record what the folder's table is computed from (``study.json``)."""
     out_dir.mkdir(parents=True, exist_ok=True)
-    atomic_write_text(meta_path, json.dumps(meta, indent=2) + "\n")
+    atomic_write_text(out_dir / "study.json", json.dumps(meta, indent=2) + "\n")
 
 
 def run_prepared(
@@ -159,12 +211,19 @@ def run_prepared(
     Returns:
         What the run did. Stopped by ``KeyboardInterrupt``, it merges the batches that
         finished, then re-raises.
+
+    Raises:
+        StudyError: The folder holds rows of another base scenario or duration.
+        ResultsError: The folder holds rows that cannot be reused: its ``study.json`` is
+            missing or unreadable, or a table or part file is not a readable table. Nothing
+            in the folder is changed then.
     """
     t0 = time.perf_counter()
-    _check_folder(prepared, out_dir)
+    meta = _check_folder(prepared, out_dir)
     study = prepared.study
     columns = study.axis_columns()
-    done = finished_keys(out_dir) & prepared.keys
+    done = finished_keys(out_dir) & prepared.keys  # every earlier file read before writing
+    _write_meta(out_dir, meta)
     pending = [
         u
         for u in units_of(prepared.cells, study.controllers)

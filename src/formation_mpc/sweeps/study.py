@@ -21,7 +21,9 @@ A study is a YAML mapping::
       seed: 1
       axes: {start.x: {low: -1, high: 1}, start.y: {low: -1, high: 1}}
 
-Every key is checked; an unknown one is named with the nearest allowed key.
+Every key is checked; an unknown one is named with the nearest allowed key. Sizes are
+bounded, from the sizes given before any value is made: at most :data:`MAX_GRID_VALUES`
+values an axis, :data:`MAX_SAMPLES` samples and :data:`MAX_CELLS` cells in all.
 """
 
 from __future__ import annotations
@@ -71,6 +73,11 @@ START_COLUMNS = ("start_x", "start_y", "start_theta")
 START_SAMPLE_KEYS = {"start.x": "start_x", "start.y": "start_y", "start.theta": "start_theta"}
 #: Most values one grid may hold; more is surely a typo.
 MAX_GRID_VALUES = 100_000
+#: Most points a study may sample.
+MAX_SAMPLES = 100_000
+#: Most cells a study may have (grid points times samples): each is built, validated and
+#: kept in memory (a few kB) before anything runs, so more is refused from the sizes alone.
+MAX_CELLS = 100_000
 #: Significant digits kept of computed grid values (so 0.1 + 0.2 reads 0.3).
 GRID_DIGITS = 12
 _NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]{0,63}$")
@@ -120,6 +127,45 @@ def _positive_count(value: object) -> int:
 PositiveCount = Annotated[int, BeforeValidator(_positive_count)]
 
 
+def _at_most(limit: int, what: str) -> AfterValidator:
+    """A check that a count is at most ``limit`` (the message names ``what`` is counted)."""
+
+    def check(value: int) -> int:
+        if value > limit:
+            raise ValueError(f"at most {limit} {what}, got {value}")
+        return value
+
+    return AfterValidator(check)
+
+
+def _no_bool(value: object) -> object:
+    if isinstance(value, bool):
+        raise ValueError(f"expected a whole number >= 0, got {value!r}")
+    return value
+
+
+def _non_negative(value: int) -> int:
+    if value < 0:
+        raise ValueError(f"must be a whole number >= 0, got {value}")
+    return value
+
+
+Seed = Annotated[int, BeforeValidator(_no_bool), AfterValidator(_non_negative)]
+
+
+def _hashable(value: object) -> object:
+    """A key equal for equal grid values (lists and mappings included), for spotting repeats."""
+    if isinstance(value, list | tuple):
+        return ("list", tuple(_hashable(v) for v in value))
+    if isinstance(value, Mapping):
+        return ("map", tuple(sorted((str(k), _hashable(v)) for k, v in value.items())))
+    try:
+        hash(value)
+    except TypeError:
+        return ("repr", repr(value))
+    return value
+
+
 def _positive_seconds(value: float) -> float:
     if not value > 0:
         raise ValueError(f"must be > 0 s, got {value:g}")
@@ -161,11 +207,13 @@ class RangeSpec(_Section):
             raise ValueError(f"step: more than {MAX_GRID_VALUES} values from start to stop")
         return self
 
+    def size(self) -> int:
+        """The number of values (without making them)."""
+        return math.floor((self.stop - self.start) / self.step + 1e-9) + 1
+
     def expand(self) -> list[float]:
         """The values, ``stop`` included when ``(stop - start) / step`` is whole."""
-        count = (self.stop - self.start) / self.step
-        n = math.floor(count + 1e-9) + 1
-        return [tidy(self.start + i * self.step) for i in range(n)]
+        return [tidy(self.start + i * self.step) for i in range(self.size())]
 
 
 class LinspaceSpec(_Section):
@@ -173,7 +221,11 @@ class LinspaceSpec(_Section):
 
     start: Number
     stop: Number
-    num: PositiveCount
+    num: Annotated[PositiveCount, _at_most(MAX_GRID_VALUES, "values")]
+
+    def size(self) -> int:
+        """The number of values."""
+        return self.num
 
     def expand(self) -> list[float]:
         """The values."""
@@ -198,15 +250,23 @@ class Grid(_Section):
             raise ValueError(f"give exactly one of values, range or linspace (got {what})")
         if self.values is not None and not self.values:
             raise ValueError("values: the list is empty")
-        expanded = self.expand()
-        if len(expanded) > MAX_GRID_VALUES:
-            raise ValueError(f"more than {MAX_GRID_VALUES} values")
-        seen: list[Any] = []
-        for v in expanded:
-            if v in seen:
+        if self.size() > MAX_GRID_VALUES:
+            raise ValueError(f"at most {MAX_GRID_VALUES} values, got {self.size()}")
+        seen: set[object] = set()
+        for v in self.expand():
+            key = _hashable(v)
+            if key in seen:
                 raise ValueError(f"the value {v!r} is repeated")
-            seen.append(v)
+            seen.add(key)
         return self
+
+    def size(self) -> int:
+        """The number of values (without making them)."""
+        if self.values is not None:
+            return len(self.values)
+        spec = self.range if self.range is not None else self.linspace
+        assert spec is not None
+        return spec.size()
 
     def expand(self) -> list[Any]:
         """The axis's values, in order."""
@@ -257,8 +317,8 @@ class Samples(_Section):
     """
 
     method: Literal["random", "lhs"]
-    n: PositiveCount
-    seed: int = 0
+    n: Annotated[PositiveCount, _at_most(MAX_SAMPLES, "samples")]
+    seed: Seed = 0
     axes: dict[str, Bounds]
     follower: str | None = None
 
@@ -313,6 +373,21 @@ class Study(_Section):
         """Every axis column of the table: the grid's, then the samples'."""
         return [*self.grid_columns(), *self.sample_columns()]
 
+    def grid_sizes(self) -> list[int]:
+        """The number of values of each grid column, in the order of :meth:`grid_columns`."""
+        sizes: list[int] = []
+        for spec in self.axes.values():
+            if isinstance(spec, StartAxis):
+                rel = spec.relative
+                sizes.extend([rel.x.size(), rel.y.size(), rel.theta.size()])
+            else:
+                sizes.append(spec.size())
+        return sizes
+
+    def cell_count(self) -> int:
+        """The number of cells: grid points times samples (counted, not made)."""
+        return math.prod(self.grid_sizes()) * (self.samples.n if self.samples else 1)
+
     def start_follower(self) -> str | None:
         """The follower the start axis moves (``None``: the first one)."""
         spec = self.axes.get(START_AXIS)
@@ -322,6 +397,24 @@ class Study(_Section):
 
 
 # --------------------------------------------------------------------------- checks
+def _size_problems(study: Study) -> list[tuple[str, str]]:
+    """A study of more than :data:`MAX_CELLS` cells, found from the axes' sizes alone."""
+    sizes = study.grid_sizes()
+    grid = math.prod(sizes)
+    if grid > MAX_CELLS:
+        shown = " x ".join(str(n) for n in sizes)
+        return [("axes", f"{grid} cells ({shown}), at most {MAX_CELLS}")]
+    if study.samples is not None and grid * study.samples.n > MAX_CELLS:
+        n = study.samples.n
+        return [
+            (
+                "samples.n",
+                f"{grid * n} cells ({grid} grid points x {n} samples), at most {MAX_CELLS}",
+            )
+        ]
+    return []
+
+
 def _cross_problems(study: Study) -> list[tuple[str, str]]:
     """Problems between sections: paths, the start axis, sampled and gridded axes."""
     problems: list[tuple[str, str]] = []
@@ -362,6 +455,7 @@ def _cross_problems(study: Study) -> list[tuple[str, str]]:
         problems.append(("controllers", "a controller is listed twice"))
     if not study.controllers:
         problems.append(("controllers", "name at least one controller: mpc, fl"))
+    problems.extend(_size_problems(study))
     return problems
 
 

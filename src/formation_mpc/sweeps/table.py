@@ -17,6 +17,7 @@ from typing import Any
 
 import numpy as np
 
+from formation_mpc.core.errors import ResultsError
 from formation_mpc.results.files import atomic_path
 from formation_mpc.results.metrics import compute_metrics
 from formation_mpc.results.record import SimResult
@@ -31,6 +32,7 @@ __all__ = [
     "merge_table",
     "read_columns",
     "read_rows",
+    "result_files",
     "result_row",
     "write_csv",
     "write_part",
@@ -62,6 +64,9 @@ RESULT_COLUMNS: tuple[tuple[str, str], ...] = (
 
 #: Columns measured with a clock: the only ones that differ between two runs of a study.
 TIMING_COLUMNS = ("wall_s", "solve_ms_median")
+
+#: Columns without which a Parquet file is not a study table (rows are keyed by them).
+KEY_COLUMNS = ("cell_id", "controller", "status")
 
 
 def _finite(x: float) -> float | None:
@@ -179,6 +184,12 @@ def _part_files(parts_dir: Path) -> list[Path]:
     return sorted(p for p in parts_dir.glob("*.parquet") if not p.name.startswith("."))
 
 
+def result_files(out_dir: Path) -> list[Path]:
+    """The rows' files already in a results folder: ``table.parquet``, then the parts."""
+    table = out_dir / "table.parquet"
+    return [*([table] if table.is_file() else []), *_part_files(out_dir / "parts")]
+
+
 def _restore(row: dict[str, Any], text_columns: set[str]) -> dict[str, Any]:
     for col in text_columns:
         v = row.get(col)
@@ -190,10 +201,37 @@ def _restore(row: dict[str, Any], text_columns: set[str]) -> dict[str, Any]:
     return row
 
 
-def read_rows(path: Path) -> list[dict[str, Any]]:
-    """The rows of one Parquet file (axis values stored as JSON text are read back)."""
+def _read_table(path: Path) -> Any:
+    """A study table (or part) as a pyarrow table.
+
+    Raises:
+        ResultsError: The file is not a readable Parquet file, or lacks the key columns.
+    """
     pa, pq = require("pyarrow", "pyarrow.parquet")
-    table = pq.read_table(path)
+    advice = "delete it to run its rows again, or give another --out"
+    try:
+        table = pq.read_table(path)
+    except (pa.ArrowException, OSError) as exc:
+        detail = " ".join(str(exc).split()) or type(exc).__name__
+        raise ResultsError(
+            str(path), f"not a readable Parquet table ({detail}); {advice}"
+        ) from None
+    missing = [c for c in KEY_COLUMNS if c not in table.column_names]
+    if missing:
+        raise ResultsError(
+            str(path), f"not a study table (no column {', '.join(missing)}); {advice}"
+        )
+    return table
+
+
+def read_rows(path: Path) -> list[dict[str, Any]]:
+    """The rows of one Parquet file (axis values stored as JSON text are read back).
+
+    Raises:
+        ResultsError: The file is not a readable study table.
+    """
+    (pa,) = require("pyarrow")
+    table = _read_table(path)
     result_names = {c for c, _ in RESULT_COLUMNS}
     text = {f.name for f in table.schema if f.name not in result_names and f.type == pa.string()}
     return [_restore(r, text) for r in table.to_pylist()]
@@ -254,16 +292,20 @@ def merge_table(
 
 def write_csv(table_path: Path, csv_path: Path) -> Path:
     """Write the table as CSV beside it (same columns, same order)."""
-    pa_csv, pq = require("pyarrow.csv", "pyarrow.parquet")
+    (pa_csv,) = require("pyarrow.csv")
+    table = _read_table(table_path)
     with atomic_path(csv_path) as tmp:
-        pa_csv.write_csv(pq.read_table(table_path), tmp)
+        pa_csv.write_csv(table, tmp)
     return csv_path
 
 
 def read_columns(table_path: Path) -> dict[str, np.ndarray]:
-    """The table as numpy columns (what the figures read): nulls as NaN in numeric ones."""
-    (pq,) = require("pyarrow.parquet")
-    table = pq.read_table(table_path)
+    """The table as numpy columns (what the figures read): nulls as NaN in numeric ones.
+
+    Raises:
+        ResultsError: The file is not a readable study table.
+    """
+    table = _read_table(table_path)
     out: dict[str, np.ndarray] = {}
     for name in table.column_names:
         col = table.column(name)
