@@ -135,6 +135,21 @@ def test_a_bad_seed_names_its_field(seed, message):
     assert p[0] == "samples.seed" and message in p[1]
 
 
+@pytest.mark.parametrize(
+    ("change", "field", "message"),
+    [
+        ({"base": 5}, "base", "expected text, got int 5"),
+        ({"name": 7}, "name", "expected text, got int 7"),
+        ({"controllers": "mpc"}, "controllers", "expected a list, got str 'mpc'"),
+        ({"axes": {"formation.l_ij": {"values": 0.4}}}, "axes.'formation.l_ij'.values",
+         "expected a list, got float 0.4"),
+    ],
+)  # fmt: skip
+def test_a_value_of_the_wrong_type_is_said_so_in_plain_words(change, field, message):
+    found = problems(**change)
+    assert (field, message) in found, found
+
+
 def test_unknown_controller_and_sample_method():
     found = problems(controllers=["mpc", "pid"], samples={"method": "sobol", "n": 3, "axes": {}})
     fields = [f for f, _ in found]
