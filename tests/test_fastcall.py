@@ -80,7 +80,7 @@ def _failing_qp_call() -> ca.Function:
 def test_a_failing_qp_s_inputs_go_to_the_debug_log_not_the_terminal(capsys, caplog):
     # CasADi prints the failing QP's inputs (here 15 lines, in a team's step 100 and more)
     # to sys.stderr when a call fails inside a function; the user sees a fallback instead.
-    nf = NumericFunction(_failing_qp_call())
+    nf = NumericFunction(_failing_qp_call(), catch_prints=True)
     with caplog.at_level("DEBUG", logger="formation_mpc.mpc.fastcall"):
         with pytest.raises(RuntimeError):
             nf(1.0)

@@ -9,9 +9,11 @@ only copies numbers in and out. Each instance holds its own evaluation memory, s
 that keep state between calls (qpOASES) are not shared between instances.
 
 When a QP solver fails inside a call, CasADi prints the failing call's inputs (whole
-matrices, a hundred lines or more) to Python's ``sys.stderr``. A call on the main thread
-keeps that text out of the terminal: it goes to the log at DEBUG (``--debug`` shows it); a
-call that succeeds passes anything printed on to ``sys.stderr``.
+matrices, a hundred lines or more) to Python's ``sys.stderr``. A function built with
+``catch_prints=True`` (the solvers' iterations and steps, which hold the QP) keeps that
+text out of the terminal on the main thread: it goes to the log at DEBUG (``--debug``
+shows it), and a call that succeeds passes anything printed on to ``sys.stderr``. It costs
+about a microsecond a call, which the other functions do not pay.
 """
 
 from __future__ import annotations
@@ -35,13 +37,13 @@ _log = logging.getLogger(__name__)
 
 
 def _evaluate(
-    name: str, trigger: Callable[[], None], ret: Callable[[], int], sink: io.StringIO
+    name: str, trigger: Callable[[], None], ret: Callable[[], int], sink: io.StringIO | None
 ) -> int:
     """Run one evaluation; its return code. See the module notes for what it prints.
 
-    ``sink`` is the caller's own buffer (empty between calls).
+    ``sink`` is the caller's own buffer (empty between calls), or ``None``: no catching.
     """
-    if threading.get_ident() != threading.main_thread().ident:
+    if sink is None or threading.get_ident() != threading.main_thread().ident:
         trigger()  # sys.stderr is the process's: swapping it from two threads would lose it
         return ret()
     saved = sys.stderr
@@ -92,12 +94,13 @@ class NumericFunction:
         function: The function (compiled or not).
     """
 
-    def __init__(self, function: ca.Function) -> None:
+    def __init__(self, function: ca.Function, *, catch_prints: bool = False) -> None:
         self.function = function
         f = _dense(function)
         self._f = f
         self._buffer, self._trigger = f.buffer()
-        self._sink = io.StringIO()  # what CasADi prints in a call (see _evaluate)
+        #: What CasADi prints in a call, with ``catch_prints`` (see :func:`_evaluate`).
+        self._sink = io.StringIO() if catch_prints else None
         self._ins = [np.zeros(f.nnz_in(i)) for i in range(f.n_in())]
         self._outs = [np.zeros(f.nnz_out(i)) for i in range(f.n_out())]
         self._shapes = [(f.size1_out(i), f.size2_out(i)) for i in range(f.n_out())]
@@ -165,7 +168,7 @@ class MappedFunction:
         m: Number of points.
     """
 
-    def __init__(self, function: ca.Function, m: int) -> None:
+    def __init__(self, function: ca.Function, m: int, *, catch_prints: bool = False) -> None:
         if m < 1:
             raise ConfigurationError("m", f"at least 1 point, got {m}")
         f = _dense(function)
@@ -173,7 +176,7 @@ class MappedFunction:
         self.m = m
         self._f = f.map(m, "serial")
         self._buffer, self._trigger = self._f.buffer()
-        self._sink = io.StringIO()  # what CasADi prints in a call (see _evaluate)
+        self._sink = io.StringIO() if catch_prints else None  # see NumericFunction
         # Point k's block of a mapped argument or result is row k: the map lays the points'
         # matrices side by side, which in column-major order is one block after another.
         self._ins = [np.zeros((m, f.nnz_in(i))) for i in range(f.n_in())]

@@ -167,9 +167,13 @@ class GaussNewtonSQP:
         self._n = problem.n_u
         self._nh = problem.n_h
         with _quiet_stdout():  # qpOASES prints a licence banner when its memory is set up
-            self._iteration = NumericFunction(self._build_iteration(self._make_qp(qp_solver)))
+            self._iteration = NumericFunction(
+                self._build_iteration(self._make_qp(qp_solver)), catch_prints=True
+            )
             self._backup = (
-                NumericFunction(self._build_iteration(self._make_qp(backup_qp_solver)))
+                NumericFunction(
+                    self._build_iteration(self._make_qp(backup_qp_solver)), catch_prints=True
+                )
                 if backup_qp_solver
                 else None
             )
@@ -358,7 +362,7 @@ class GaussNewtonSQP:
                 *finish,
             ],
         )
-        self._step_functions[max_iterations] = NumericFunction(f)
+        self._step_functions[max_iterations] = NumericFunction(f, catch_prints=True)
         return self._step_functions[max_iterations]
 
     def solve_step(
@@ -389,7 +393,9 @@ class GaussNewtonSQP:
         """:meth:`step_function` at ``m`` points in one call (made once per cap and ``m``)."""
         key = (max_iterations, m)
         if key not in self._mapped:
-            self._mapped[key] = MappedFunction(self.step_function(max_iterations).function, m)
+            self._mapped[key] = MappedFunction(
+                self.step_function(max_iterations).function, m, catch_prints=True
+            )
         return self._mapped[key]
 
     def solve_steps(
