@@ -249,3 +249,60 @@ def test_animating_does_not_load_pyplot(tmp_path):
         cwd=Path(__file__).resolve().parents[1],
         timeout=120,
     )
+
+
+# ---------------------------------------------------------------------------- slow playback
+@pytest.mark.parametrize("speedup", [1e-9, 0.001, 0.0199])
+def test_a_speedup_whose_frames_would_last_beyond_10_s_is_refused(tmp_path, speedup):
+    # 21 samples of 0.2 s: every sample a frame, so a frame covers 0.2 s and 0.02x shows it
+    # for 10 s. Below that, 1e-9 overflowed Pillow's GIF duration; 0.001 wrote 0.005 fps.
+    with pytest.raises(ConfigurationError) as info:
+        animate.animate_result(formation_result(), tmp_path / "x.gif", dpi=40, speedup=speedup)
+    assert info.value.field == "speedup"
+    assert "allowed: 0.02 <= speedup < inf" in info.value.problem
+    assert "at most 10 s" in str(info.value) or "the 10 s allowed" in str(info.value)
+    assert not list(tmp_path.iterdir())
+
+
+def test_the_slowest_speedup_allowed_follows_the_frame_stride():
+    from formation_mpc.plots.timing import MAX_FRAME_MS, frame_plan, slowest_speedup
+
+    assert slowest_speedup(21, 0.2) == pytest.approx(0.02)
+    assert slowest_speedup(2001, 0.2, max_frames=401) == pytest.approx(0.1)  # stride 5
+    for n, step, frames in [(21, 0.2, 400), (2001, 0.2, 401), (1001, 0.05, 30)]:
+        slowest = slowest_speedup(n, step, max_frames=frames)
+        for speedup in (slowest, slowest * 1.0004, slowest * 1.3):
+            for gif in (True, False):
+                plan = frame_plan(n, step, speedup=speedup, max_frames=frames, gif=gif)
+                assert plan.frame_ms <= MAX_FRAME_MS
+
+
+def test_the_slowest_speedup_allowed_writes_10_s_frames(tmp_path):
+    info = animate.animate_result(
+        formation_result(duration=0.4), tmp_path / "x.gif", dpi=20, speedup=0.02
+    )
+    assert info.fps == pytest.approx(0.1)
+    with PIL_Image.open(info.path) as im:
+        assert im.info["duration"] == 10_000
+
+
+@pytest.mark.parametrize("fps", [0.001, 0.05, 1e-300])
+def test_a_frame_rate_below_one_frame_in_10_s_is_refused(tmp_path, fps):
+    # fps 0.001 overflowed Pillow's GIF duration too
+    with pytest.raises(ConfigurationError, match=r"at least 0\.1") as info:
+        animate.animate_result(formation_result(), tmp_path / "x.gif", dpi=40, fps=fps)
+    assert info.value.field == "fps"
+    assert not list(tmp_path.iterdir())
+
+
+def test_animate_command_refuses_a_tiny_speedup_with_exit_2(tmp_path, capsys, monkeypatch):
+    from formation_mpc import cli
+
+    monkeypatch.setattr(cli, "load_result", lambda folder: formation_result())
+    out = tmp_path / "a.gif"
+    code = cli.main(["animate", str(tmp_path), "--speedup", "1e-9", "--out", str(out), "--quiet"])
+    assert code == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("error: speedup: 1e-09 would show a frame")
+    assert "allowed: 0.02 <= speedup < inf" in err[0] and "internal error" not in err[0]
+    assert not out.exists()

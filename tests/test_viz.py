@@ -630,3 +630,53 @@ def test_a_desired_value_four_links_share_is_named_briefly_and_the_layout_holds(
         warnings.simplefilter("error")  # "constrained_layout not applied" is a UserWarning
         viz.save_figure(fig, tmp_path / "team4.png")
     _assert_png(tmp_path / "team4.png")
+
+
+# ---------------------------------------------------------------------------- runs too short
+def _steps(result, k, samples=None):
+    """``result`` cut to ``k`` control steps (``k + 1`` samples), with certificate columns."""
+    import dataclasses
+
+    n = k + 1 if samples is None else samples
+    return dataclasses.replace(
+        result,
+        times=result.times[:n],
+        leader_poses=result.leader_poses[:n],
+        leader_inputs=result.leader_inputs[:n],
+        follower_poses=result.follower_poses[:n],
+        states=result.states[:n],
+        commands=result.commands[:k],
+        diagnostics={
+            "cost": [0.5] * k,
+            "stage_integral": [0.01] * k,
+            "bound_cost": [0.6] * k,
+            "decrease_tolerance": [""] * k,
+            "certified": [""] * k,
+            "uncertified_cause": [""] * k,
+        },
+    )
+
+
+def test_a_run_without_samples_is_refused_before_drawing(tmp_path):
+    from formation_mpc.plots.certificate import plot_certificate
+
+    empty = _steps(lpsi_result(duration=1.0), 0, samples=0)
+    for draw in (viz.plot_result, plot_certificate):
+        with pytest.raises(ConfigurationError, match="no samples to draw") as info:
+            draw(empty, tmp_path / "f.png")
+        assert info.value.field == "result"
+    assert not list(tmp_path.iterdir())
+
+
+@pytest.mark.parametrize("steps", [0, 1])
+def test_certificate_of_a_run_too_short_to_check_a_step_is_drawn(tmp_path, steps):
+    # One step: no margin to check yet, so the margin panel's log axis had no data and
+    # matplotlib refused it ("Data cannot be log-scaled"); no step: the cost panel too.
+    from formation_mpc.plots.certificate import plot_certificate
+
+    result = _steps(lpsi_result(duration=1.0), steps)
+    fig = plot_certificate(result, tmp_path / "c.png")
+    _assert_png(tmp_path / "c.png", min_size=(600, 400))
+    notes = [t.get_text() for ax in fig.axes for t in ax.texts]
+    assert any("no step checked" in t for t in notes)
+    assert any("no step of the run has a cost" in t for t in notes) == (steps == 0)

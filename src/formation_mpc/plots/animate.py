@@ -36,11 +36,14 @@ from formation_mpc.plots.encode import (
 from formation_mpc.plots.labels import fmt
 from formation_mpc.plots.scene import Scene
 from formation_mpc.plots.series import links_of
-from formation_mpc.plots.timing import frame_plan
+from formation_mpc.plots.timing import MAX_FRAME_MS, frame_plan, slowest_speedup
 from formation_mpc.results.files import atomic_path
 from formation_mpc.results.record import SimResult
 
 __all__ = ["Animation", "animate_result", "desired_slots", "frame_indices"]
+
+#: Slowest frame rate (frames per second): a frame is shown for at most ``MAX_FRAME_MS``.
+_MIN_FPS = 1000.0 / MAX_FRAME_MS
 
 
 # ---------------------------------------------------------------------------- public API
@@ -172,9 +175,12 @@ def animate_result(
         path: Destination file: ``.gif``; ``.mp4`` or ``.webm`` (need ``ffmpeg`` on the
             ``PATH``).
         fps: Frames per second wanted (without ``speedup``, the rate played; GIFs round
-            frame times to hundredths of a second).
+            frame times to hundredths of a second); at least 0.1, as no frame is shown for
+            longer than 10 s (:data:`~formation_mpc.plots.timing.MAX_FRAME_MS`).
         speedup: Playback speed relative to real time (``4`` plays a 40 s run in 10 s);
             by default the whole run is spread over up to ``max_frames`` frames at ``fps``.
+            At least :func:`~formation_mpc.plots.timing.slowest_speedup` of the run, for
+            the same 10 s bound.
         trail: Seconds of past path drawn behind each robot, fading with age; ``None``
             draws the whole path so far (its oldest part faintest), ``0`` none.
         dpi: Resolution; the picture is 8 inches wide (800 pixels at the default).
@@ -202,6 +208,8 @@ def animate_result(
     ffmpeg = find_ffmpeg(dest) if kind != "gif" else None
 
     step = float(result.step) if result.step > 0 else _median_step(result.times)
+    if speedup is not None and n_samples > 1:
+        _check_speedup(speedup, n_samples, step, max_frames)
     plan = frame_plan(
         n_samples, step, fps=fps, speedup=speedup, max_frames=max_frames, gif=kind == "gif"
     )
@@ -243,8 +251,12 @@ def _check_options(
     *, fps: float, speedup: float | None, trail: float | None, dpi: int, max_frames: int
 ) -> None:
     """Refuse options out of range, naming the option."""
-    if not (fps > 0 and math.isfinite(fps)):
-        raise ConfigurationError("fps", f"must be a positive number, got {fps!r}")
+    if not (fps >= _MIN_FPS and math.isfinite(fps)):
+        raise ConfigurationError(
+            "fps",
+            f"must be a number of at least {_MIN_FPS:g} (a frame is shown for at most "
+            f"{MAX_FRAME_MS / 1000:g} s), got {fps!r}",
+        )
     if speedup is not None and not (speedup > 0 and math.isfinite(speedup)):
         raise ConfigurationError("speedup", f"must be a positive number, got {speedup!r}")
     if trail is not None and not trail >= 0:
@@ -255,6 +267,27 @@ def _check_options(
         raise ConfigurationError("dpi", f"must be at least 10, got {dpi!r}")
     if max_frames < 2:
         raise ConfigurationError("max_frames", f"must be at least 2, got {max_frames!r}")
+
+
+def _check_speedup(speedup: float, n_samples: int, step: float, max_frames: int) -> None:
+    """Refuse a speedup so slow that a frame would be shown longer than :data:`MAX_FRAME_MS`."""
+    slowest = slowest_speedup(n_samples, step, max_frames=max_frames)
+    if speedup >= slowest * (1 - 1e-9):  # the rounded bound the message shows is allowed
+        return
+    covered = slowest * MAX_FRAME_MS / 1000.0  # run time of a frame at the smallest stride
+    shown = covered / speedup
+    raise ConfigurationError(
+        "speedup",
+        f"{speedup!r} would show a frame for {fmt(shown)} s, longer than the "
+        f"{MAX_FRAME_MS / 1000:g} s allowed (a frame covers at least {fmt(covered)} s of this "
+        f"run); allowed: {_round_up(slowest)} <= speedup < inf",
+    )
+
+
+def _round_up(x: float) -> str:
+    """``x`` to three significant digits, rounded up (so the number shown is allowed)."""
+    unit = 10.0 ** (math.floor(math.log10(x)) - 2)
+    return f"{math.ceil(x / unit * (1 - 1e-12)) * unit:.3g}"
 
 
 # ---------------------------------------------------------------------------- geometry

@@ -51,7 +51,12 @@ def _positive(x: np.ndarray) -> np.ndarray:
 
 def _cost_panel(ax: Axes, s: CertificateSeries) -> None:
     ax.plot(
-        s.times, _positive(s.cost), color=FOLLOWER_COLOURS[0], lw=1.6, label="J(k), applied plan"
+        s.times,
+        _positive(s.cost),
+        color=FOLLOWER_COLOURS[0],
+        lw=1.6,
+        marker="o" if len(s.times) == 1 else None,  # a line of one point is not drawn
+        label="J(k), applied plan",
     )
     ax.plot(
         s.times,
@@ -86,16 +91,31 @@ def _cost_panel(ax: Axes, s: CertificateSeries) -> None:
             label=f"failed: {text} ({len(ks)})",
         )
     ax.set_yscale("log")
+    _hold_empty_log_axis(ax, s.cost, "no step of the run has a cost")
     ax.set_ylabel("cost J (-)")
     ax.grid(True, which="major", alpha=0.3)
     ax.legend(loc="center right", **LEGEND)
 
 
+def _hold_empty_log_axis(ax: Axes, values: np.ndarray, note: str) -> None:
+    """Give a log axis without one finite value (a run of one step) limits, and say why.
+
+    Without data the axis keeps matplotlib's default ``(0, 1)``, which a log scale cannot
+    draw ("Data cannot be log-scaled"); it gets the decades from the floor to 1 instead,
+    and ``note`` at its top.
+    """
+    if np.isfinite(values).any():
+        return
+    ax.set_ylim(_FLOOR, 1.0)
+    ax.text(0.5, 0.92, note, transform=ax.transAxes, ha="center", va="top", color=INK)
+
+
 def _margin_panel(ax: Axes, s: CertificateSeries) -> None:
     size = np.abs(s.margin)
-    up = np.array([c is not None for c in s.certified]) & (s.margin > 0)
-    down = np.array([c is not None for c in s.certified]) & ~(s.margin > 0)
-    bad = np.array([c is False for c in s.certified])
+    checked = np.array([c is not None for c in s.certified], dtype=bool)  # bool when empty
+    up = checked & (s.margin > 0)
+    down = checked & ~(s.margin > 0)
+    bad = np.array([c is False for c in s.certified], dtype=bool)
     ax.plot(s.times, _positive(s.tolerance), color=FAILED, lw=0.9, ls="--", label="tolerance")
     ax.scatter(
         s.times[down],
@@ -116,6 +136,9 @@ def _margin_panel(ax: Axes, s: CertificateSeries) -> None:
         s.times[bad], _positive(size[bad]), s=16, marker="x", color=FAILED, label="not certified"
     )
     ax.set_yscale("log")
+    _hold_empty_log_axis(
+        ax, size, "no step checked: the decrease is checked from the second step on"
+    )
     ax.set_ylabel("|J(k) - J(k-1) + I(k-1)| (-)")
     ax.set_xlabel("time t (s)")
     ax.grid(True, which="major", alpha=0.3)
@@ -137,11 +160,14 @@ def plot_certificate(result: SimResult, path: str | Path | None = None) -> Figur
         path: Where to write the PNG (atomically); ``None``: only return the figure.
 
     Raises:
-        ConfigurationError: The run holds no certificate (another controller).
+        ConfigurationError: The run holds no certificate (another controller), or has no
+            samples (``result``).
     """
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
+    if len(result.times) == 0:
+        raise ConfigurationError("result", f"run {result.name!r} has no samples to draw")
     series = certificate_series(result)
     summary = certificate_summary(result)
     if series is None or summary is None:

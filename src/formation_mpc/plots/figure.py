@@ -116,11 +116,15 @@ def plot_result(
 
     Raises:
         ConfigurationError: If ``path`` has an extension other than ``.png``, ``.pdf`` or
-            ``.svg`` (checked before anything is drawn).
+            ``.svg``, or a run has no samples (``result``; checked before anything is
+            drawn).
     """
     if path is not None:
         figure_format(path)
     runs = [result] if compare is None else [result, compare]
+    for run in runs:
+        if len(run.times) == 0:
+            raise ConfigurationError("result", f"run {run.name!r} has no samples to draw")
     tags = run_tags(runs)
     colours = follower_colours(result, compare)
     groups = state_groups(result)

@@ -18,10 +18,13 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["GIF_MIN_MS", "FramePlan", "frame_plan"]
+__all__ = ["GIF_MIN_MS", "MAX_FRAME_MS", "FramePlan", "frame_plan", "slowest_speedup"]
 
 #: Shortest GIF frame (ms) that viewers show as stored.
 GIF_MIN_MS = 20
+#: Longest a frame is shown (ms): 10 s, a slide show rather than an animation already (a
+#: GIF holds at most 655.35 s per frame, and Pillow fails beyond).
+MAX_FRAME_MS = 10_000
 
 #: How many strides beyond the natural one a GIF plan tries, looking for an exact speed.
 _STRIDE_SEARCH = 12
@@ -84,7 +87,7 @@ def frame_plan(
     """
     if n_samples <= 1:
         return FramePlan(np.zeros(max(n_samples, 0), dtype=int), 1, fps, 0.0, 1000.0 / fps)
-    least = max(1, math.ceil((n_samples - 1) / (max_frames - 1)))
+    least = _least_stride(n_samples, max_frames)
     if speedup is None:
         stride = least
         ms = _gif_ms(1000.0 / fps) if gif else 1000.0 / fps
@@ -97,6 +100,26 @@ def frame_plan(
     return FramePlan(_indices(n_samples, stride), stride, 1000.0 / ms, speed, ms)
 
 
+def _least_stride(n_samples: int, max_frames: int) -> int:
+    """The smallest stride that keeps ``n_samples`` within ``max_frames`` frames."""
+    return max(1, math.ceil((n_samples - 1) / (max_frames - 1)))
+
+
+def slowest_speedup(n_samples: int, step: float, *, max_frames: int = 400) -> float:
+    """The smallest ``speedup`` :func:`frame_plan` accepts for a run: frames of at most 10 s.
+
+    A frame covers at least the stride that keeps the run within ``max_frames`` frames
+    (``stride * step`` of run time); played at ``speedup``, it is shown for
+    ``stride * step / speedup``, which must not exceed :data:`MAX_FRAME_MS`.
+
+    Args:
+        n_samples: Number of samples of the run (``K + 1``, at least 2).
+        step: Time between samples (s).
+        max_frames: Most frames to draw (at least 2).
+    """
+    return _least_stride(n_samples, max_frames) * step * 1000.0 / MAX_FRAME_MS
+
+
 def _gif_ms(ms: float) -> float:
     """A GIF frame duration: ``ms`` on the 10 ms grid, at least :data:`GIF_MIN_MS`."""
     return float(max(GIF_MIN_MS, round(ms / 10.0) * 10))
@@ -105,11 +128,14 @@ def _gif_ms(ms: float) -> float:
 def _gif_timing(natural: int, step: float, speedup: float, fps: float) -> tuple[int, float]:
     """The stride (from ``natural`` up) and GIF frame duration nearest the wanted speed.
 
-    Ties go to the frame rate nearest ``fps``, then to the smaller stride.
+    Ties go to the frame rate nearest ``fps``, then to the smaller stride. Strides whose
+    frames would last beyond :data:`MAX_FRAME_MS` are not tried (but for the natural one).
     """
     best: tuple[float, float, int, float] | None = None
     for stride in range(natural, natural + _STRIDE_SEARCH):
         ms = _gif_ms(1000.0 * stride * step / speedup)
+        if best is not None and ms > MAX_FRAME_MS:
+            break  # longer strides last longer still
         error = abs(stride * step * 1000.0 / ms / speedup - 1.0)
         key = (round(error, 9), abs(math.log(ms * fps / 1000.0)), stride, ms)
         if best is None or key < best:

@@ -32,9 +32,10 @@ from numpy.typing import NDArray
 
 from formation_mpc.core.errors import OutputError, ResultsError
 from formation_mpc.results.metrics import compute_metrics
-from formation_mpc.results.record import SimResult, read_trajectory
+from formation_mpc.results.record import SimResult, TrajectoryTable, read_trajectory_table
 
 __all__ = [
+    "MAX_POSE",
     "RUN_FILES",
     "ResultsFolder",
     "atomic_path",
@@ -77,6 +78,12 @@ _FIXED_BYTES = 1_000_000
 _CELL_BYTES = 25
 _POSE = ("x", "y", "theta")
 _COMMAND = ("v", "w")
+#: Largest magnitude (m, rad or s) of a pose or a time read back: no run goes so far (a
+#: scenario's positions are within 1e6 m, robots at most 100 m/s), and values near the
+#: largest float leave the figures' axes nothing to draw (their span overflows).
+MAX_POSE = 1e12
+#: Fields of ``metrics.json`` that must be strings when present.
+_TEXT_KEYS = ("status", "reason")
 
 
 # ---------------------------------------------------------------------------- writing
@@ -362,11 +369,19 @@ def _size(n: float) -> str:
 def load_result(results_dir: str | Path) -> SimResult:
     """Read a run written by :func:`write_run` back into a :class:`SimResult`.
 
+    The trajectory's numbers are checked as they are read: every cell the run is rebuilt
+    from is a number (or empty), the times are finite and increasing, and every pose is a
+    finite number within :data:`MAX_POSE` (no run goes farther; a value near the largest
+    float leaves the figures nothing to draw).
+
     Raises:
         FileNotFoundError: If ``trajectory.csv`` or ``metrics.json`` is missing.
-        ResultsError: If one of them is not what :func:`write_run` writes (not JSON, no
-            ``run`` section, a missing column, a cell that is not a number); its ``path``
-            names the file or folder.
+        ResultsError: If one of them cannot be read (permissions, an I/O error) or is not
+            what :func:`write_run` writes (not JSON or not UTF-8, no ``run`` section, a
+            field of the wrong type, no data rows, a missing or repeated column, a row of
+            the wrong length, a file cut short, a cell that is not a number, a pose that is
+            not finite); its ``path`` names the file or folder and its message the line and
+            column.
     """
     folder = Path(results_dir)
     csv_path, json_path = folder / "trajectory.csv", folder / "metrics.json"
@@ -375,15 +390,28 @@ def load_result(results_dir: str | Path) -> SimResult:
             raise FileNotFoundError(
                 f"{folder}: no {f.name} (is this a results folder written by 'formation-mpc run'?)"
             )
-    metrics = _read_metrics(json_path)
+    try:
+        metrics = _read_metrics(json_path)
+    except OSError as exc:  # unreadable (permissions, an I/O error): refused like corrupt
+        raise ResultsError(str(json_path), os_problem(exc)) from exc
     run: dict[str, Any] = metrics["run"]
-    columns = read_trajectory(csv_path)
-    _check_complete(csv_path, columns)
-    missing = [c for c in _needed_columns(run) if c not in columns]
+    try:
+        table = read_trajectory_table(csv_path)
+    except OSError as exc:
+        raise ResultsError(str(csv_path), os_problem(exc)) from exc
+    if table.cut_short:
+        raise ResultsError(
+            str(csv_path),
+            "cut short: its last row is incomplete (was the run stopped while writing?)",
+        )
+    if not table.lines:
+        raise ResultsError(str(csv_path), "no data rows")
+    missing = [c for c in _needed_columns(run) if c not in table.columns]
     if missing:
         raise ResultsError(str(csv_path), f"no column {', '.join(missing)}")
+    values = _checked_numbers(csv_path, table, run)
     try:
-        return _result_from(run, metrics, columns)
+        return _result_from(run, metrics, table.columns, values)
     except (TypeError, ValueError) as exc:
         raise ResultsError(
             str(folder), f"not a run written by 'formation-mpc run' ({exc})"
@@ -405,21 +433,12 @@ def _read_metrics(path: Path) -> dict[str, Any]:
         raise ResultsError(str(path), f"run section: missing {', '.join(missing)}")
     if not run["follower_names"]:
         raise ResultsError(str(path), "run section: no follower_names")
+    for key in _TEXT_KEYS:
+        if key in metrics and not isinstance(metrics[key], str):
+            got = json.dumps(metrics[key])
+            got = got if len(got) <= 40 else got[:37] + "..."
+            raise ResultsError(str(path), f"{key}: expected a string, got {got}")
     return metrics
-
-
-def _check_complete(path: Path, columns: dict[str, list[str]]) -> None:
-    """Refuse a CSV cut short: rows of unequal length, or a last line without its end."""
-    lengths = {len(cells) for cells in columns.values()}
-    with open(path, "rb") as fh:
-        fh.seek(0, os.SEEK_END)
-        size = fh.tell()
-        fh.seek(max(size - 1, 0))
-        ends_a_line = fh.read(1) in (b"\n", b"")
-    if len(lengths) > 1 or not ends_a_line:
-        raise ResultsError(
-            str(path), "cut short: its last row is incomplete (was the run stopped while writing?)"
-        )
 
 
 def _needed_columns(run: dict[str, Any]) -> list[str]:
@@ -429,9 +448,69 @@ def _needed_columns(run: dict[str, Any]) -> list[str]:
     return needed + [str(s) for s in run["state_names"]]
 
 
-def _floats(cells: list[str]) -> NDArray[np.float64]:
-    """A column of cells as floats, empty cells as NaN."""
-    return np.array([float(v) if v != "" else np.nan for v in cells])
+def _checked_numbers(
+    path: Path, table: TrajectoryTable, run: dict[str, Any]
+) -> dict[str, NDArray[np.float64]]:
+    """The columns a run is rebuilt from as floats (empty cells NaN), checked.
+
+    Every cell must be a number or empty; the times and poses (:func:`_bounded_columns`)
+    must be finite and within :data:`MAX_POSE`, the times increasing.
+
+    Raises:
+        ResultsError: Naming the earliest line with a problem, e.g.
+            ``line 4: j_x is not finite (nan)``.
+    """
+    bounded = _bounded_columns(run)
+    values: dict[str, NDArray[np.float64]] = {}
+    problems: list[tuple[int, int, str]] = []  # (row, column's place, what is wrong)
+    for place, name in enumerate(_needed_columns(run)):
+        cells = table.columns[name]
+        column = np.full(len(cells), np.nan)
+        for i, cell in enumerate(cells):
+            if cell == "" and name not in bounded:
+                continue
+            try:
+                column[i] = float(cell)
+            except ValueError:
+                what = "empty" if cell == "" else f"not a number ({cell!r})"
+                problems.append((i, place, f"{name} is {what}"))
+                break
+        else:
+            if name in bounded:
+                bad = np.flatnonzero(~(np.abs(column) <= MAX_POSE))
+                if bad.size:
+                    i = int(bad[0])
+                    problems.append((i, place, _bound_problem(name, cells[i], bounded[name])))
+        values[name] = column
+    if problems:
+        row, _, what = min(problems)
+        raise ResultsError(str(path), f"line {table.lines[row]}: {what}")
+    back = np.flatnonzero(np.diff(values["t"]) <= 0)
+    if back.size:
+        k, t = int(back[0]) + 1, table.columns["t"]
+        raise ResultsError(
+            str(path),
+            f"line {table.lines[k]}: t is {t[k]}, not after the {t[k - 1]} of line "
+            f"{table.lines[k - 1]} (the times must increase)",
+        )
+    return values
+
+
+def _bounded_columns(run: dict[str, Any]) -> dict[str, str]:
+    """The time and pose columns, which must be finite and within :data:`MAX_POSE`: units."""
+    units = {"x": "m", "y": "m", "theta": "rad"}
+    bounded = {"t": "s"}
+    for who in ("leader", *(str(n) for n in run["follower_names"])):
+        bounded.update({f"{who}_{c}": units[c] for c in _POSE})
+    return bounded
+
+
+def _bound_problem(name: str, cell: str, unit: str) -> str:
+    """Why a time or pose cell is refused: ``j_x is not finite (nan)``."""
+    if not math.isfinite(float(cell)):
+        return f"{name} is not finite ({cell})"
+    limit = f"{MAX_POSE:.0e}".replace("e+", "e")
+    return f"{name} is {cell} {unit}, beyond the ±{limit} {unit} no run reaches"
 
 
 def _diagnostics(
@@ -451,16 +530,23 @@ def _diagnostics(
 
 
 def _result_from(
-    run: dict[str, Any], metrics: dict[str, Any], columns: dict[str, list[str]]
+    run: dict[str, Any],
+    metrics: dict[str, Any],
+    columns: dict[str, list[str]],
+    values: dict[str, NDArray[np.float64]],
 ) -> SimResult:
-    """Rebuild the run from ``metrics.json``'s ``run`` section and the CSV's columns."""
+    """Rebuild the run from ``metrics.json``'s ``run`` section and the CSV's columns.
+
+    ``values`` holds the needed columns as numbers (:func:`_checked_numbers`), ``columns``
+    every column's cells (the diagnostics are read from them).
+    """
     names = [str(n) for n in run["follower_names"]]
     state_names = [str(s) for s in run["state_names"]]
-    times = _floats(columns["t"])
+    times = values["t"]
     n_cmd = int(np.sum([v != "" for v in columns[f"{names[0]}_v"]]))
 
     def block(prefix: str, parts: tuple[str, ...], rows: int | None = None) -> NDArray[np.float64]:
-        return np.column_stack([_floats(columns[f"{prefix}_{c}"])[:rows] for c in parts])
+        return np.column_stack([values[f"{prefix}_{c}"][:rows] for c in parts])
 
     known = {"t", *(f"leader_{c}" for c in (*_POSE, *_COMMAND)), *state_names}
     known |= {f"{n}_{c}" for n in names for c in (*_POSE, *_COMMAND)}
@@ -476,7 +562,7 @@ def _result_from(
         commands=np.stack([block(n, _COMMAND, n_cmd) for n in names], axis=1),
         state_names=state_names,
         angle_states=list(run["angle_states"]),
-        states=np.column_stack([_floats(columns[s]) for s in state_names]),
+        states=np.column_stack([values[s] for s in state_names]),
         desired=np.asarray(run["desired"]),
         limits=dict(run["limits"]),
         diagnostics=_diagnostics(columns, known, n_cmd),

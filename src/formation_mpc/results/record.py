@@ -10,16 +10,23 @@ from __future__ import annotations
 
 import csv
 import io
+import os
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, TextIO
 
 import numpy as np
 from numpy.typing import NDArray
 
 from formation_mpc.core.errors import ResultsError
 
-__all__ = ["DIAGNOSTIC_COLUMNS", "SimResult", "read_trajectory"]
+__all__ = [
+    "DIAGNOSTIC_COLUMNS",
+    "SimResult",
+    "TrajectoryTable",
+    "read_trajectory",
+    "read_trajectory_table",
+]
 
 #: Diagnostic columns, in order, after the formation states (MPC issue).
 DIAGNOSTIC_COLUMNS = ("cost", "iterations", "status", "solve_ms", "terminal_ok")
@@ -146,19 +153,122 @@ def _cell(x: Any) -> str:
     return str(x)
 
 
+@dataclass(frozen=True)
+class TrajectoryTable:
+    """The cells of a ``trajectory.csv``, by column, and where each row is in the file.
+
+    Attributes:
+        columns: Each column's raw cell strings, in the header's order; one cell per row,
+            but for the columns a last row cut short leaves without one.
+        lines: The line of the file each row starts on (the header is line 1).
+        cut_short: Whether the file ends in the middle of a row (its last row has fewer
+            values than the header, or its last line has no end): what a write stopped
+            midway leaves.
+    """
+
+    columns: dict[str, list[str]]
+    lines: list[int]
+    cut_short: bool
+
+
 def read_trajectory(path: str | Path) -> dict[str, list[str]]:
     """Read a ``trajectory.csv`` into columns of raw cell strings.
 
+    A last row cut short is kept as far as it goes (see :func:`read_trajectory_table`).
+
     Raises:
-        ResultsError: If the file is empty (no header row).
+        ResultsError: As :func:`read_trajectory_table`.
     """
-    with open(path, newline="", encoding="utf-8") as fh:
-        reader = csv.reader(fh)
-        header = next(reader, None)
-        if header is None:
-            raise ResultsError(str(path), "empty file, no header row")
-        cols: dict[str, list[str]] = {h: [] for h in header}
-        for row in reader:
+    return read_trajectory_table(path).columns
+
+
+def read_trajectory_table(path: str | Path) -> TrajectoryTable:
+    """Read a ``trajectory.csv``: its columns, each row's line, and whether it is cut short.
+
+    Blank lines are skipped. A last row with fewer values than the header is what a write
+    stopped midway leaves: its cells go to the first columns and ``cut_short`` says so, for
+    the caller to refuse or accept.
+
+    Raises:
+        ResultsError: Naming the file, if it is not UTF-8 text, is empty (no header row),
+            names a column twice, or has a row (other than a last one cut short) with
+            another number of values than the header.
+    """
+    try:
+        with open(path, newline="", encoding="utf-8") as fh:
+            columns, lines, short = _read_rows(path, fh)
+    except UnicodeDecodeError:
+        raise ResultsError(str(path), _not_utf8(Path(path))) from None
+    unended = bool(lines) and not _ends_a_line(Path(path))  # cut within its last line
+    return TrajectoryTable(columns, lines, cut_short=short or unended)
+
+
+def _ends_a_line(path: Path) -> bool:
+    """Whether the file's last byte ends a line (or the file is empty)."""
+    with open(path, "rb") as fh:
+        fh.seek(0, os.SEEK_END)
+        size = fh.tell()
+        fh.seek(max(size - 1, 0))
+        return fh.read(1) in (b"\n", b"")
+
+
+def _read_rows(path: str | Path, fh: TextIO) -> tuple[dict[str, list[str]], list[int], bool]:
+    """The columns and row lines of a ``trajectory.csv``; whether its last row is short."""
+    reader = csv.reader(fh)
+    try:
+        return _rows_of(path, reader)
+    except csv.Error as exc:
+        raise ResultsError(str(path), f"line {reader.line_num}: not CSV ({exc})") from None
+
+
+def _rows_of(path: str | Path, reader: Any) -> tuple[dict[str, list[str]], list[int], bool]:
+    """:func:`_read_rows` of a ``csv.reader``."""
+    header = next(reader, None)
+    if header is None:
+        raise ResultsError(str(path), "empty file, no header row")
+    _check_header(path, header)
+    cols: dict[str, list[str]] = {h: [] for h in header}
+    lines: list[int] = []
+    short: tuple[int, int] | None = None  # (line, values) of a row short of the header
+    start = reader.line_num + 1  # the line the next row starts on
+    for row in reader:
+        if row:
+            if short is not None:  # a short row that is not the last one
+                raise ResultsError(str(path), _width_problem(*short, len(header)))
+            if len(row) > len(header):
+                raise ResultsError(str(path), _width_problem(start, len(row), len(header)))
+            if len(row) < len(header):
+                short = (start, len(row))
+            lines.append(start)
             for h, v in zip(header, row, strict=False):
                 cols[h].append(v)
-    return cols
+        start = reader.line_num + 1
+    return cols, lines, short is not None
+
+
+def _not_utf8(path: Path) -> str:
+    """Where a file stops being UTF-8: ``not UTF-8 text (byte 0xff at line 13, offset 4004)``."""
+    data = path.read_bytes()
+    try:
+        data.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        line = data.count(b"\n", 0, exc.start) + 1
+        return f"not UTF-8 text (byte 0x{data[exc.start]:02x} at line {line}, offset {exc.start})"
+    return "not UTF-8 text"
+
+
+def _check_header(path: str | Path, header: list[str]) -> None:
+    """Refuse a header that names a column twice (the second would hide the first)."""
+    seen: dict[str, int] = {}
+    for name in header:
+        seen[name] = seen.get(name, 0) + 1
+    twice = [name for name, n in seen.items() if n > 1]
+    if twice:
+        name = twice[0]
+        times = "twice" if seen[name] == 2 else f"{seen[name]} times"
+        raise ResultsError(str(path), f"column {name or '(unnamed)'} appears {times}")
+
+
+def _width_problem(line: int, values: int, header: int) -> str:
+    """``line 4 has 12 values, the header 37``."""
+    return f"line {line} has {values} value{'s' if values != 1 else ''}, the header {header}"
