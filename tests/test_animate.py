@@ -105,10 +105,8 @@ def test_slot_of_circles_that_do_not_meet_is_nan():
     assert np.isfinite(slots[[0, 2]]).all()
 
 
-def test_ll_slot_is_the_intersection_nearest_the_hand():
-    result = formation_result()
-    # move k's hand across the line leader-j: the slot flips to the mirror intersection
-    k = 5
+def _k_on_its_mirror_image(result, k):
+    """Move k's hand across the line leader-j, onto the mirror image of its slot."""
     a, b = result.leader_poses[k, :2], result.follower_poses[k, 0, :2]
     hand = _hands(result, k)[1]
     u = (b - a) / np.hypot(*(b - a))
@@ -116,8 +114,23 @@ def test_ll_slot_is_the_intersection_nearest_the_hand():
     mirror = 2 * foot - hand
     th = result.follower_poses[k, 1, 2]
     result.follower_poses[k, 1, :2] = mirror - D * _rot(th)
-    slot = animate.desired_slots(result, k)[1]
-    np.testing.assert_allclose(slot, mirror, atol=1e-9)
+    return hand, mirror
+
+
+def test_ll_slot_of_the_paper_model_is_the_intersection_nearest_the_hand():
+    # The paper's l-l model holds no side: the slot flips with the hand to the mirror.
+    result = formation_result()
+    result.model = "l-l"
+    _, mirror = _k_on_its_mirror_image(result, 5)
+    np.testing.assert_allclose(animate.desired_slots(result, 5)[1], mirror, atol=1e-9)
+
+
+def test_ll_slot_of_a_team_is_on_the_side_its_controller_holds():
+    # A team's l-l follower is driven to its slot's side (patterns.slot_sides), wherever its
+    # hand is: on the mirror image, the slot drawn is still the one it is driven to.
+    result = formation_result()
+    slot, _ = _k_on_its_mirror_image(result, 5)
+    np.testing.assert_allclose(animate.desired_slots(result, 5)[1], slot, atol=1e-9)
 
 
 def test_paper_ll_run_without_links_uses_its_model():

@@ -158,14 +158,6 @@ def test_a_follower_put_on_the_mirror_image_of_its_slot_returns_to_its_side(qp):
     assert stays[-1] == pytest.approx(0.3, abs=1e-3)
 
 
-def _steady_track(c, t, gap=0.8):
-    ts = c.preview_times(t)
-    a = np.column_stack([SPEED * ts, np.full_like(ts, gap / 2), 0 * ts])
-    b = np.column_stack([SPEED * ts, np.full_like(ts, -gap / 2), 0 * ts])
-    inputs = np.tile([SPEED, 0.0, SPEED, 0.0], (len(ts), 1))
-    return LeaderTrack(times=ts, poses=np.hstack([a, b]), inputs=inputs)
-
-
 def _ahead_at_end(side, start_x, steps=100):
     """Where the hand point ends along the drive, against the pair (ahead of a-b: > 0)."""
     c = FormationMPC(
@@ -239,3 +231,44 @@ def test_a_jittered_diamond_ends_in_the_slot_behind_not_its_mirror_image(tmp_pat
     # image 0.3 m behind. 1 cm: the settling threshold of metrics.json is 2 cm.
     assert end[2, 0] - lead[0] == pytest.approx(-0.949, abs=0.01)
     assert end[2, 1] - lead[1] == pytest.approx(0.0, abs=0.01)
+
+
+def test_refs_one_behind_the_other_leave_the_side_to_the_start(tmp_path):
+    # The leader and a 1 m behind it: the two intersections of c's circles lie beside the
+    # line, as far back as each other, so neither is "behind". c and e, started on either
+    # side, keep their sides (not both pushed to the one the order of refs names, where they
+    # met 0.011 m apart).
+    from formation_mpc.formations.graph import FormationGraph, Link
+    from formation_mpc.formations.patterns import slot_sides
+    from formation_mpc.scenarios import load_scenario
+    from formation_mpc.scenarios.building import build_team_controller
+    from formation_mpc.scenarios.simulation import simulate
+
+    graph = FormationGraph(
+        (
+            Link("a", ("leader",), "l-psi", (1.0, np.pi)),
+            Link("c", ("leader", "a"), "l-l", (0.6, 0.6)),
+            Link("e", ("a", "leader"), "l-l", (0.6, 0.6)),
+        )
+    )
+    assert slot_sides(graph, ROBOT.d) == {}
+    path = tmp_path / "column-refs.yaml"
+    path.write_text(
+        "name: column-refs\nmodel: team\nduration: 10\n"
+        "robot: {d: 0.1, v_max: 0.8, w_max: pi/2}\n"
+        "leader: {path: line, start: [0, 0], heading: 0, speed: 0.2}\n"
+        "followers:\n"
+        "  - {name: a, pose: [-1.1, 0, 0], leader: leader, l: 1.0, psi: pi}\n"
+        "  - {name: c, pose: [-0.6, 0.5, 0], leaders: [leader, a], l: [0.6, 0.6]}\n"
+        "  - {name: e, pose: [-0.6, -0.5, 0], leaders: [a, leader], l: [0.6, 0.6]}\n"
+        "mpc: {horizon: 2.0, step: 0.2, P: [0.5, 0.5], S: [1, 1], K: [0.8, 0.8]}\n"
+    )
+    sc = load_scenario(path)
+    res = simulate(sc, build_team_controller(sc))
+    c, e = (res.follower_names.index(n) for n in ("c", "e"))
+    end = res.follower_poses[-1]
+    # Each on its own side of the line (its centre ends 0.24 m off it), and never near the
+    # other (the safety filter's 0.3 m is not asked for here: no safety_radius).
+    assert end[c, 1] > 0.2 and end[e, 1] < -0.2
+    gaps = np.linalg.norm(res.follower_poses[:, c, :2] - res.follower_poses[:, e, :2], axis=1)
+    assert gaps.min() > 0.3

@@ -51,6 +51,7 @@ from formation_mpc.formations.graph import LEADER, FormationGraph, Link
 
 __all__ = [
     "PATTERN_TYPES",
+    "SIDE_TIE",
     "choose_side",
     "circle_points",
     "circle_radius",
@@ -279,6 +280,11 @@ def pattern_slots(
     return np.array([[*centres[n], th] for n in graph.names], dtype=float).reshape(-1, 3)
 
 
+#: :func:`slot_sides` prefers no side where the two intersections' distances back differ by
+#: at most this share of their distance apart.
+SIDE_TIE = 0.1
+
+
 def slot_sides(links: Sequence[Link] | FormationGraph, d: float) -> dict[str, int]:
     """The side of its refs' line each l-l link's slot is on: ``+1`` left, ``-1`` right.
 
@@ -292,10 +298,15 @@ def slot_sides(links: Sequence[Link] | FormationGraph, d: float) -> dict[str, in
         links: The links (or a :class:`~formation_mpc.team.FormationGraph`).
         d: Hand-point offset (m).
 
+    Only where "behind" tells the two intersections apart: where they are about as far
+    back as each other (refs one behind the other along the heading: their distance along
+    it within a tenth of their distance apart), which one is the slot is the user's choice,
+    and the follower keeps the side it starts on.
+
     Returns:
         The l-l links' followers and their sides; empty when the slots cannot be placed
         (:func:`pattern_slots` raises), and without a follower whose slot's hand point is
-        within ``1e-9`` m of its refs' line.
+        within ``1e-9`` m of its refs' line or whose two intersections are about as far back.
     """
     graph = _graph(links)
     try:
@@ -309,6 +320,9 @@ def slot_sides(links: Sequence[Link] | FormationGraph, d: float) -> dict[str, in
         if lk.kind != "l-l":
             continue
         a, b = centres[lk.refs[0]], centres[lk.refs[1]]
+        left, right, _, _ = circle_points(a, b, *lk.desired)
+        if abs(left[0] - right[0]) <= SIDE_TIE * float(np.hypot(*(left - right))):
+            continue  # neither is behind: no side to prefer
         hand = centres[name] + np.array([d, 0.0])  # every slot heads as the leader, along +x
         ex, ey = b - a
         offset = ex * (hand[1] - a[1]) - ey * (hand[0] - a[0])

@@ -872,10 +872,11 @@ class MPCProblem:
 
         The side (+1 left, -1 right) is ``start``, the parameter :meth:`pack` takes as
         ``side_start``: in a team, its slot's side
-        (:func:`~formation_mpc.formations.patterns.slot_sides`), else the side it started
-        on (:attr:`FormationMPC.side`); or where that is 0 the side it is on at the start
-        of the horizon (:meth:`FormationModel.side_offset`); a follower exactly on the line
-        (or refs at one point) keeps the left, so that the term always has a side to hold.
+        (:func:`~formation_mpc.formations.patterns.slot_sides`, given as
+        :attr:`FormationMPC.side`), else the side it started on (the controller records it
+        at its first step); or where that is 0 the side it is on at the start of the horizon
+        (:meth:`FormationModel.side_offset`); a follower exactly on the line (or refs at one
+        point) keeps the left, so that the term always has a side to hold.
 
         The second value is 1 where the follower is more than the margin onto the other
         side than it started on: there the two distances hold it at the mirror image of its

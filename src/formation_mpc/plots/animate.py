@@ -26,6 +26,8 @@ from numpy.typing import NDArray
 
 from formation_mpc.core.errors import ConfigurationError
 from formation_mpc.core.geometry import circle_meet
+from formation_mpc.formations.graph import FormationGraph, Link
+from formation_mpc.formations.patterns import slot_sides
 from formation_mpc.plots.encode import (
     Progress,
     animation_format,
@@ -56,9 +58,11 @@ def desired_slots(result: SimResult, k: int) -> NDArray[np.float64]:
     * ``l-psi`` with ``desired = [l, psi]``: ``ref_centre + l (cos(theta_ref + psi),
       sin(theta_ref + psi))``;
     * ``l-l`` with refs ``[a, b]`` and ``desired = [l_a, l_b]``: the intersection of the
-      circles of radius ``l_a`` about ``a``'s centre and ``l_b`` about ``b``'s centre that
-      is nearest to the follower's current hand point ``centre + d (cos theta,
-      sin theta)``; undefined when the circles do not meet.
+      circles of radius ``l_a`` about ``a``'s centre and ``l_b`` about ``b``'s centre on the
+      side of the line ``a -> b`` its team's controller holds it on (its slot's, see
+      :func:`~formation_mpc.formations.patterns.slot_sides`), else the one nearest to the
+      follower's current hand point ``centre + d (cos theta, sin theta)`` (the paper's
+      l-l model); undefined when the circles do not meet.
 
     A run without ``links`` (written before links were recorded) gets the links of its
     model: ``l-psi`` (one follower after the leader) or ``l-l`` (``j`` by ``l-psi`` from
@@ -84,6 +88,7 @@ def desired_slots(result: SimResult, k: int) -> NDArray[np.float64]:
     poses = {name: follower[i] for name, i in index.items()}
     poses.setdefault("leader", leader)
     hands = follower[:, :2] + d * np.column_stack([np.cos(follower[:, 2]), np.sin(follower[:, 2])])
+    sides = _held_sides(result, d)
     for link in links_of(result):
         f = index.get(str(link.get("follower")))
         ref_names = [str(r) for r in link.get("refs", ())]
@@ -97,8 +102,32 @@ def desired_slots(result: SimResult, k: int) -> NDArray[np.float64]:
             ang = ref[2] + desired[1]
             slots[f] = ref[:2] + desired[0] * np.array([math.cos(ang), math.sin(ang)])
         elif kind == "l-l" and len(refs) >= 2 and len(desired) >= 2:
-            slots[f] = _circle_meet(refs[0][:2], desired[0], refs[1][:2], desired[1], hands[f])
+            side = sides.get(str(link.get("follower")), 0)
+            slots[f] = _circle_meet(
+                refs[0][:2], desired[0], refs[1][:2], desired[1], hands[f], side
+            )
     return slots
+
+
+def _held_sides(result: SimResult, d: float) -> dict[str, int]:
+    """A team's l-l followers and the side of their refs' line each holds (see ``slot_sides``)."""
+    if result.model != "team":
+        return {}
+    try:
+        graph = FormationGraph(
+            tuple(
+                Link(
+                    str(lk["follower"]),
+                    tuple(str(r) for r in lk["refs"]),
+                    str(lk["kind"]),
+                    tuple(float(v) for v in lk["desired"]),
+                )
+                for lk in links_of(result)
+            )
+        )
+        return slot_sides(graph, d)
+    except (ConfigurationError, KeyError, TypeError, ValueError):  # links it cannot read
+        return {}
 
 
 def frame_indices(
@@ -297,12 +326,18 @@ def _circle_meet(
     b: NDArray[np.float64],
     rb: float,
     near: NDArray[np.float64],
+    side: int = 0,
 ) -> NDArray[np.float64]:
-    """The meeting point of circles ``(a, ra)`` and ``(b, rb)`` nearest ``near`` (or NaN)."""
+    """The meeting point of circles ``(a, ra)`` and ``(b, rb)`` on ``side``, or nearest ``near``.
+
+    NaN where they do not meet.
+    """
     meet = circle_meet(a, b, ra, rb)
     if meet is None:
         return np.full(2, np.nan)
     p1, p2 = meet
+    if side:  # the side of the line a -> b the follower holds: +1 left (p1), -1 right
+        return p1 if side > 0 else p2
     near = np.asarray(near, dtype=float)
     return p1 if np.hypot(*(p1 - near)) <= np.hypot(*(p2 - near)) else p2
 
