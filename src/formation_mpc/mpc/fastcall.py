@@ -11,8 +11,10 @@ that keep state between calls (qpOASES) are not shared between instances.
 When a QP solver fails inside a call, CasADi prints the failing call's inputs (whole
 matrices, a hundred lines or more) to Python's ``sys.stderr``. A function built with
 ``catch_prints=True`` (the solvers' iterations and steps, which hold the QP) keeps that
-text out of the terminal on the main thread: it goes to the log at DEBUG (``--debug``
-shows it), and a call that succeeds passes anything printed on to ``sys.stderr``. It costs
+text out of the terminal in a process of one thread (a live progress bar's refresh thread,
+or a transport's, would write into the catch): it goes to the log at DEBUG (``--debug``
+shows the main process's), and a call that succeeds passes anything printed on to
+``sys.stderr``. It costs
 about a microsecond a call, which the other functions do not pay.
 """
 
@@ -43,8 +45,10 @@ def _evaluate(
 
     ``sink`` is the caller's own buffer (empty between calls), or ``None``: no catching.
     """
-    if sink is None or threading.get_ident() != threading.main_thread().ident:
-        trigger()  # sys.stderr is the process's: swapping it from two threads would lose it
+    if sink is None or threading.active_count() > 1:
+        # sys.stderr is the process's: while it is swapped, what another thread writes (a
+        # progress bar's refresh) would land here, late or lost. With threads, no catch.
+        trigger()
         return ret()
     saved = sys.stderr
     sys.stderr = sink
