@@ -165,7 +165,7 @@ def test_a_large_document_without_aliases_is_not_blamed_on_them(tmp_path, capsys
     text = FIG2.replace(old, f"{{path: waypoints, points: [{points}], speed: 0.5}}")
     line = _refused(tmp_path, capsys, text, "yaml")
     assert "aliases" not in line
-    assert "holds more than 10000 values (the largest key: leader," in line
+    assert "holds more than 10000 values (the count passes it in key leader, of " in line
 
 
 def test_a_few_aliases_are_fine():

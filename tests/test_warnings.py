@@ -230,6 +230,11 @@ def test_settling_needs_a_hold_of_10_s_or_half_a_short_run():
     # Continuous at 20 s: half the run is the full hold there.
     assert settled(20.0, 10.0) == pytest.approx(10.0)
     assert settled(20.0, 10.2) is None
+    # A run cut short (a 60 s scenario stopped at 4 s) is held to the whole 10 s.
+    times = np.arange(0.0, 4.0 + 1e-9, 0.2)
+    errors = np.where(times < 1.0 - 1e-9, 0.5, 0.001)[:, None]
+    assert settling_time(times, errors, thr) == pytest.approx(1.0)
+    assert settling_time(times, errors, thr, complete=False) is None
 
 
 def test_warnings_in_metrics_are_json_and_the_line_is_short():

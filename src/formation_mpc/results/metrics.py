@@ -40,20 +40,24 @@ def settling_time(
     errors: NDArray[np.float64],
     thresholds: NDArray[np.float64],
     hold: float = SETTLE_HOLD,
+    complete: bool = True,
 ) -> float | None:
     """First time after which every ``|error| < threshold`` up to the end.
 
     ``None`` if the errors are not inside at the end, or have been inside for less than
     ``hold`` seconds, or half the run if it is shorter than ``2 hold``: a formation that only
     enters the band in the last instants has not settled, and a short run is judged by a
-    hold it leaves room for (a 10 s run that settles at 3 s has held 7 s).
+    hold it leaves room for (a 10 s run that settles at 3 s has held 7 s). A run cut short
+    (``complete`` false: failed or interrupted) is judged by the whole ``hold``: its length is
+    not the one it was meant to have.
     """
     inside = np.all(np.abs(errors) < thresholds[None, :], axis=1)
     if not inside[-1]:
         return None
     outside = np.nonzero(~inside)[0]
     k = 0 if outside.size == 0 else int(outside[-1]) + 1
-    if times[-1] - times[k] < min(hold, 0.5 * (times[-1] - times[0])):
+    needed = min(hold, 0.5 * (times[-1] - times[0])) if complete else hold
+    if times[-1] - times[k] < needed:
         return None
     return round(float(times[k]), 9)  # a sample time, to the nanosecond
 
@@ -141,7 +145,7 @@ def _follower_entry(result: SimResult, f: int, idx: tuple[int, ...]) -> dict[str
         "max_error_last_10s": dict(
             zip(names, np.max(np.abs(e[tail]), axis=0).tolist(), strict=True)
         ),
-        "settling_time": settling_time(times, e, thr),
+        "settling_time": settling_time(times, e, thr, complete=result.status == "completed"),
     }
     if len(cmds):
         entry["commands"] = {

@@ -365,7 +365,8 @@ def _settling(result: SimResult) -> list[dict[str, Any]]:
         thr = np.array(
             [THRESHOLDS[1] if result.angle_states[i] else THRESHOLDS[0] for i in idx], float
         )
-        if settling_time(result.times, result.errors[:, list(idx)], thr) is None:
+        complete = result.status == "completed"
+        if settling_time(result.times, result.errors[:, list(idx)], thr, complete=complete) is None:
             stuck.append(result.follower_names[f])
     if not stuck:
         return []

@@ -70,14 +70,19 @@ def _too_large(node: yaml.Node, sizes: dict[int, int], aliases: bool) -> str:
         if aliases
         else "holds more than {n} values"
     ).format(n=MAX_YAML_NODES)
-    largest = ""
-    if isinstance(node, yaml.MappingNode) and node.value:
-        key, value = max(node.value, key=lambda kv: sizes.get(id(kv[1]), 0))
-        if isinstance(key, yaml.ScalarNode):
-            count = sizes.get(id(value), 0)
-            shown = f"more than {MAX_YAML_NODES}" if count > MAX_YAML_NODES else str(count)
-            largest = f" (the largest key: {key.value}, {shown} values)"
-    return f"the document {how}{largest}; a scenario holds a few hundred"
+    where = ""
+    if isinstance(node, yaml.MappingNode):
+        # The count stops where it passes the limit: name the key it got to (the keys after
+        # it are not counted, so "largest" could not be told).
+        total = 1
+        for key, value in node.value:
+            total += sizes.get(id(key), 0) + sizes.get(id(value), 0)
+            if total > MAX_YAML_NODES:
+                if isinstance(key, yaml.ScalarNode):
+                    count = sizes.get(id(value), 0)
+                    where = f" (the count passes it in key {key.value}, of {count} values)"
+                break
+    return f"the document {how}{where}; a scenario holds a few hundred"
 
 
 class _StrictLoader(yaml.SafeLoader):
