@@ -484,6 +484,9 @@ BAD = [
     (Waypoints, {"points": "abc", "speed": 1}, "points", "list"),
     (Waypoints, {"points": [(0, 0), (1, 0)], "speed": 1, "closed": True}, "points", "3 distinct"),
     (Waypoints, {"points": [(0, 0), (1, 0), (0, 0)], "speed": 1}, "points", "cusp"),
+    # Back and forth along one line: the speed passes through zero between the grid's
+    # nodes, and the heading flipped by pi in one step.
+    (Waypoints, {"points": [(0, 0), (1, 0), (0, 0), (1, 0)], "speed": 1}, "points", "cusp"),
     (Waypoints, {"points": SQUARE, "speed": 1, "closed": "yes"}, "closed", "true or false"),
     (RecordedPath, {"t": [0, 1, 2, 3], "x": [0, 1, 2], "y": [0, 1, 2, 3]}, "x", "has 3 values"),
     (RecordedPath, {"t": [0, 1, 2], "x": [0, 1, 2], "y": [0, 1, 2]}, "t", "at least 4"),

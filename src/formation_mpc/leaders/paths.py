@@ -340,7 +340,12 @@ class Waypoints(Leader):
         ds = half * (param_speed @ _GL_W)
         s_grid = np.concatenate([[0.0], np.cumsum(ds)])
         slowest = min(float(param_speed.min()), float(self._param_speed(u_grid).min()))
-        if slowest < _MIN_PARAM_SPEED:
+        # A reversal between grid nodes (the tangent turning by more than a right angle from
+        # one node to the next, a sixteenth of a chord apart) is a cusp the speeds at the
+        # nodes can miss: a path back and forth along one line passes through zero speed.
+        tangents = d1(u_grid)
+        reverses = bool(np.any(np.sum(tangents[:-1] * tangents[1:], axis=1) < 0.0))
+        if slowest < _MIN_PARAM_SPEED or reverses:
             raise _error(
                 "points",
                 "the spline through these points (nearly) stops and turns back, which makes "
