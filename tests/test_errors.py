@@ -93,6 +93,8 @@ def test_solver_and_usage_errors_keep_their_message():
         ({"v_max": float("nan")}, "robot.v_max"),
         ({"w_max": -1.0}, "robot.w_max"),
         ({"v_min": 1.0}, "robot.v_min"),
+        ({"d": "0.1"}, "robot.d"),  # a string, not a number (numpy's isfinite raised)
+        ({"v_max": None}, "robot.v_max"),
     ],
 )
 def test_robot_spec_raises_configuration_errors(kwargs, field):
@@ -242,3 +244,64 @@ def test_lpsi_keyword_desired_is_checked_too():
     # a bearing may be any finite angle, negative or zero
     assert LPsiModel(d=0.1, desired=[0.5, 0.0]).desired.tolist() == [0.5, 0.0]
     assert LPsiModel(d=0.1, desired=[0.5, -np.pi / 2]).desired[1] == -np.pi / 2
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "field", "fragment"),
+    [
+        ({"step": "0.2"}, "mpc.step", "must be a number"),
+        ({"P": "ab"}, "mpc.P", "must be a list of numbers"),
+        ({"P": 0.5}, "mpc.P", "must be a list of numbers"),
+        # A non-empty string is truthy: "no" turned the terminal region on.
+        ({"terminal_region": "no"}, "mpc.terminal_region", "True or False"),
+        ({"max_iterations": True}, "mpc.max_iterations", "must be a number"),
+        # Each iteration is unrolled into the step's function: 10**9 never finished building.
+        ({"max_iterations": 10**9}, "mpc.max_iterations", "at most 1000"),
+    ],
+)
+def test_mpc_settings_refuse_values_of_the_wrong_type_or_size(kwargs, field, fragment):
+    from formation_mpc.mpc import MPCSettings
+
+    with pytest.raises(ConfigurationError) as info:
+        MPCSettings(**kwargs)
+    assert info.value.field == field and fragment in str(info.value)
+
+
+def test_a_link_s_desired_values_must_be_finite():
+    from formation_mpc.formations.graph import Link
+
+    with pytest.raises(ConfigurationError) as info:
+        Link("a", ("leader",), "l-psi", (0.5, float("inf")))
+    assert info.value.field == "followers.a.psi"
+
+
+def test_a_team_step_checks_its_poses_order_and_leader():
+    from formation_mpc.control.team import TeamMPC
+    from formation_mpc.formations.graph import FormationGraph, Link
+    from formation_mpc.mpc import MPCSettings
+
+    graph = FormationGraph(
+        (
+            Link("a", ("leader",), "l-psi", (0.5, np.pi)),
+            Link("b", ("a",), "l-psi", (0.5, np.pi)),
+        )
+    )
+    team = TeamMPC(graph, RobotSpec(), MPCSettings(), compile=False, workers=1)
+    poses = np.array([[-0.6, 0.0, 0.0], [-1.2, 0.0, 0.0]])
+    leader = Line(start=(0.0, 0.0), heading=0.0, speed=0.2)
+    with pytest.raises(ConfigurationError, match="expected shape"):
+        team.step(0.0, poses[:1], leader)
+    with pytest.raises(ConfigurationError) as info:
+        team.step(0.0, poses, leader, order=["a"])  # b would not be stepped
+    assert info.value.field == "order"
+
+    class Lost:
+        def sample(self, times):
+            raise RuntimeError("gps lost")
+
+    with pytest.raises(LeaderError, match="gps lost"):
+        team.step(0.0, poses, Lost())
+    commands, _ = team.step(0.0, poses, leader, order=["b", "a"])
+    assert commands.shape == (2, 2) and np.all(np.isfinite(commands))
+    with pytest.raises(ConfigurationError, match="a whole number >= 1"):
+        TeamMPC(graph, RobotSpec(), MPCSettings(), compile=False, workers=2.5)

@@ -47,7 +47,7 @@ from formation_mpc.formations.patterns import slot_sides
 from formation_mpc.leaders.base import LeaderTrack
 from formation_mpc.mpc import Avoidance, FormationMPC, MPCProblem, MPCSettings
 from formation_mpc.mpc.batch import step_many
-from formation_mpc.mpc.controller import LeaderPreview, StepInfo
+from formation_mpc.mpc.controller import LeaderPreview, StepInfo, sample_leader
 
 __all__ = ["AVOIDANCE_ORDERS", "PARALLEL_MIN_FOLLOWERS", "TeamMPC", "TeamStepInfo", "plan_track"]
 
@@ -240,8 +240,10 @@ class TeamMPC:
             raise ConfigurationError("followers", f"not in the graph: {', '.join(unknown)}")
         #: The followers this team has controllers for, in :attr:`names` order.
         self.followers = tuple(n for n in self.names if followers is None or n in followers)
-        if workers is not None and workers < 1:
-            raise ConfigurationError("workers", f"at least 1, got {workers}")
+        if workers is not None and (
+            isinstance(workers, bool) or not isinstance(workers, int) or workers < 1
+        ):
+            raise ConfigurationError("workers", f"a whole number >= 1, got {workers!r}")
         if workers is None:
             many = len(self.followers) >= PARALLEL_MIN_FOLLOWERS
             workers = min(2, _usable_cores()) if many else 1
@@ -398,14 +400,30 @@ class TeamMPC:
 
         Returns:
             Commands ``(n, 2)`` in :attr:`names` order, and diagnostics.
+
+        Raises:
+            ConfigurationError: ``poses`` does not hold one pose per follower, or ``order``
+                is not a permutation of :attr:`names`.
+            LeaderError: ``leader.sample`` raised, or returned the wrong number of samples.
         """
         t0 = time.perf_counter()
-        poses = np.asarray(poses, dtype=float).reshape(len(self.names), 3)
+        n = len(self.names)
+        poses = np.asarray(poses, dtype=float)
+        if poses.size != 3 * n:
+            raise ConfigurationError(
+                "poses", f"expected shape ({n}, 3) for {n} follower(s), got {poses.shape}"
+            )
+        poses = poses.reshape(n, 3)
         index = self._index
+        names = list(self.names) if order is None else list(order)
+        if sorted(names) != sorted(self.names):
+            raise ConfigurationError(
+                "order",
+                f"must name every follower once ({', '.join(self.names)}), got {names!r}",
+            )
         if plans is None:
             plans = self.published_plans()  # all published before anyone solves
-        leader_track = leader.sample(t + np.arange(2 * self.N + 1) * self.dt / 2)
-        names = order or list(self.names)
+        leader_track = sample_leader(leader, t + np.arange(2 * self.N + 1) * self.dt / 2)
         info = TeamStepInfo()
         if self.workers > 1:
             self.start()

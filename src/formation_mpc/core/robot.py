@@ -56,6 +56,10 @@ class RobotSpec:
     def __post_init__(self) -> None:
         for name in ("d", "v_max", "w_max", "v_min"):
             value = getattr(self, name)
+            if isinstance(value, bool | np.bool_) or not isinstance(
+                value, int | float | np.integer | np.floating
+            ):
+                raise ConfigurationError(f"robot.{name}", f"must be a number, got {value!r}")
             if not np.isfinite(value):
                 raise ConfigurationError(f"robot.{name}", f"must be a finite number, got {value!r}")
         if self.d <= 0:

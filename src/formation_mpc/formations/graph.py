@@ -11,6 +11,7 @@ after the robots it follows.
 from __future__ import annotations
 
 import difflib
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -156,6 +157,16 @@ class Link:
         problems = ref_problems(self.follower, self.refs)
         if problems:
             raise ConfigurationError(f"followers.{self.follower}", problems[0])
+        keys = ("l", "psi") if self.kind == "l-psi" else ("l[0]", "l[1]")
+        for key, value in zip(keys, self.desired, strict=True):
+            try:
+                finite = bool(math.isfinite(value))
+            except TypeError:
+                finite = False
+            if not finite:
+                raise ConfigurationError(
+                    f"followers.{self.follower}.{key}", f"must be a finite number, got {value!r}"
+                )
         if self.kind == "l-psi" and not self.desired[0] > 0:
             raise ConfigurationError(f"followers.{self.follower}.l", "must be > 0 m")
         if self.kind == "l-l" and not min(self.desired) > 0:

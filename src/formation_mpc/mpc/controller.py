@@ -71,6 +71,7 @@ __all__ = [
     "FormationMPC",
     "LeaderPreview",
     "StepInfo",
+    "sample_leader",
 ]
 
 #: A plan whose terminal-region values exceed this is treated as leaving the region.
@@ -99,6 +100,38 @@ _Solved = tuple[
 #: step's index: eq. 13's plan, the feed-forward roll-out, an escape start (a stopped
 #: follower near an obstacle, see :meth:`~formation_mpc.mpc.problem.MPCProblem._escape`).
 FIRST_GUESSES = ("eq13", "rollout", "escape")
+
+
+def sample_leader(
+    leader: LeaderPreview, times: NDArray[np.float64], n_refs: int = 1
+) -> LeaderTrack:
+    """``leader.sample(times)``, checked: one sample of ``n_refs`` reference robots per time.
+
+    Raises:
+        LeaderError: ``sample`` raised, or returned something else than a
+            :class:`~formation_mpc.leaders.base.LeaderTrack` of one row per time.
+    """
+    kind = type(leader).__name__
+    try:
+        track = leader.sample(times)
+    except Exception as exc:
+        raise LeaderError(kind, f"sample() raised {type(exc).__name__}: {exc}") from exc
+    if not isinstance(track, LeaderTrack):
+        raise LeaderError(
+            kind, f"sample() returned a {type(track).__name__}, expected a LeaderTrack"
+        )
+    nq = times.shape[0]
+    for part, value, width in (
+        ("poses", track.poses, 3 * n_refs),
+        ("inputs", track.inputs, 2 * n_refs),
+    ):
+        if np.shape(value) != (nq, width):
+            raise LeaderError(
+                kind,
+                f"sample() returned {part} of shape {np.shape(value)} for {nq} times, "
+                f"expected ({nq}, {width})",
+            )
+    return track
 
 
 def _solved_of(step: StepResult) -> _Solved:
@@ -369,27 +402,7 @@ class FormationMPC:
 
     def _preview(self, leader: LeaderPreview, times: NDArray[np.float64]) -> LeaderTrack:
         """The leader sampled at ``times``; a :class:`LeaderError` unless one sample per time."""
-        kind = type(leader).__name__
-        try:
-            track = leader.sample(times)
-        except Exception as exc:
-            raise LeaderError(kind, f"sample() raised {type(exc).__name__}: {exc}") from exc
-        if not isinstance(track, LeaderTrack):
-            raise LeaderError(
-                kind, f"sample() returned a {type(track).__name__}, expected a LeaderTrack"
-            )
-        nr, nq = self.model.n_refs, times.shape[0]
-        for part, value, width in (
-            ("poses", track.poses, 3 * nr),
-            ("inputs", track.inputs, 2 * nr),
-        ):
-            if np.shape(value) != (nq, width):
-                raise LeaderError(
-                    kind,
-                    f"sample() returned {part} of shape {np.shape(value)} for {nq} times, "
-                    f"expected ({nq}, {width})",
-                )
-        return track
+        return sample_leader(leader, times, self.model.n_refs)
 
     def step_with_track(
         self,

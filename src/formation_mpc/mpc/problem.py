@@ -94,6 +94,13 @@ def _combined(infos: list[CompileInfo]) -> CompileInfo:
     )
 
 
+
+def _items(values: object) -> list[object]:
+    """The items of a sequence, or ``[values]`` for anything that is not one."""
+    if isinstance(values, list | tuple | np.ndarray):
+        return list(values)
+    return [values]
+
 @dataclass(frozen=True)
 class MPCSettings:
     """Settings of the paper's MPC (section 5 values as defaults).
@@ -178,6 +185,9 @@ class MPCSettings:
 
     #: Most prediction intervals a horizon may hold; more is surely a typo.
     max_intervals = 10_000
+    #: Most optimizer iterations per step: each is unrolled into the step's compiled
+    #: function (10**5 took 5.7 s and 290 MB to build; scenario files allow 100).
+    max_iterations_limit = 1_000
 
     @staticmethod
     def _g(value: float) -> str:
@@ -191,6 +201,7 @@ class MPCSettings:
             ConfigurationError: Naming the first bad setting as ``mpc.<key>`` (the scenario
                 file's path), with the message a scenario file's reader gets.
         """
+        self._check_types()
         for key, value in (("horizon", self.horizon), ("step", self.step)):
             if not (np.isfinite(value) and value > 0):
                 raise ConfigurationError(f"mpc.{key}", f"must be > 0 s, got {self._g(value)}")
@@ -210,6 +221,12 @@ class MPCSettings:
         if int(self.max_iterations) != self.max_iterations or self.max_iterations < 1:
             raise ConfigurationError(
                 "mpc.max_iterations", f"must be an integer >= 1, got {self.max_iterations}"
+            )
+        if self.max_iterations > self.max_iterations_limit:
+            raise ConfigurationError(
+                "mpc.max_iterations",
+                f"must be at most {self.max_iterations_limit} (each iteration is unrolled into "
+                f"the step's compiled function), got {self.max_iterations}",
             )
         if int(self.input_delay) != self.input_delay or self.input_delay < 0:
             raise ConfigurationError(
@@ -242,6 +259,32 @@ class MPCSettings:
                 "mpc.warm_start", f"must be 'paper' or 'best', got {self.warm_start!r}"
             )
         self._check_weights()
+
+    def _check_types(self) -> None:
+        """Refuse a value of the wrong type, before a range check misreads it."""
+
+        def number(value: object) -> bool:
+            return isinstance(value, int | float | np.integer | np.floating) and not isinstance(
+                value, bool | np.bool_
+            )
+
+        for key in ("horizon", "step", "max_iterations", "input_delay", "start_factor"):
+            value = getattr(self, key)
+            if not number(value):
+                raise ConfigurationError(f"mpc.{key}", f"must be a number, got {value!r}")
+        for key in ("max_solve_time", "region_penalty"):
+            value = getattr(self, key)
+            if value is not None and not number(value):
+                raise ConfigurationError(f"mpc.{key}", f"must be a number or None, got {value!r}")
+        for key in ("terminal_region", "escape"):
+            value = getattr(self, key)
+            if not isinstance(value, bool | np.bool_):
+                raise ConfigurationError(f"mpc.{key}", f"must be True or False, got {value!r}")
+        for key in ("P", "S", "K", "rate_weight"):
+            values = getattr(self, key)
+            sequence = isinstance(values, list | tuple | np.ndarray)
+            if not sequence or not all(number(v) for v in _items(values)):
+                raise ConfigurationError(f"mpc.{key}", f"must be a list of numbers, got {values!r}")
 
     def _check_weights(self) -> None:
         for key, values in (("P", self.P), ("S", self.S), ("K", self.K)):
