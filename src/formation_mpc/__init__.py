@@ -8,7 +8,19 @@ formation models are :class:`LPsiModel` and :class:`LLModel`; scenarios load wit
 from __future__ import annotations
 
 from formation_mpc.control.baselines import FeedbackLinearization
-from formation_mpc.core.errors import ConfigurationError, ScenarioError, SingularGeometryError
+from formation_mpc.core.errors import (
+    ConfigurationError,
+    ExternalToolError,
+    FormationMPCError,
+    LeaderError,
+    MissingExtraError,
+    OutputError,
+    ResultsError,
+    ScenarioError,
+    SingularGeometryError,
+    SolverError,
+    UsageError,
+)
 from formation_mpc.core.robot import RobotSpec
 from formation_mpc.formations import LLModel, LPsiModel
 from formation_mpc.mpc import FormationMPC, MPCSettings, StepInfo
@@ -19,15 +31,23 @@ __version__ = "0.1.0"
 
 __all__ = [
     "ConfigurationError",
+    "ExternalToolError",
     "FeedbackLinearization",
     "FormationMPC",
+    "FormationMPCError",
     "LLModel",
     "LPsiModel",
+    "LeaderError",
     "MPCSettings",
+    "MissingExtraError",
+    "OutputError",
+    "ResultsError",
     "RobotSpec",
     "ScenarioError",
     "SingularGeometryError",
+    "SolverError",
     "StepInfo",
+    "UsageError",
     "load_scenario",
     "simulate",
 ]
