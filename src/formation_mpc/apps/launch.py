@@ -21,7 +21,7 @@ from formation_mpc.scenarios import load_scenario
 
 __all__ = ["add_launch_parsers", "cmd_launch", "cmd_node", "draw_figure", "run_events"]
 
-EXIT_OK, EXIT_FAILED = 0, 1
+EXIT_OK, EXIT_FAILED, EXIT_INTERRUPTED = 0, 1, 130
 
 
 def _network_options(parser: argparse.ArgumentParser) -> None:
@@ -109,27 +109,41 @@ def _options(args: argparse.Namespace, stats: Path | None = None) -> Any:
 def cmd_launch(args: argparse.Namespace) -> int:
     """``formation-mpc launch``: run the scenario, print where its results are."""
     import formation_mpc.runtime  # noqa: F401  (raises MissingExtraError naming the extra)
+    from formation_mpc.apps.run import StopRequests
     from formation_mpc.runtime.launch import launch, parse_fault
 
     scenario = load_scenario(args.scenario)
     out = Path(args.out) if args.out else Path("results") / f"{scenario.name}-launch"
-    result = launch(
-        scenario,
-        out,
-        _options(args),
-        kills=[parse_fault(x) for x in args.kill],
-        restarts=[parse_fault(x) for x in args.restart],
-        remote=list(args.remote),
-    )
+    options = _options(args)
+    kills = [parse_fault(x) for x in args.kill]
+    restarts = [parse_fault(x) for x in args.restart]
+    stops = StopRequests.active()
+    # Signals are counted, not raised, while the launch runs: it polls them and, stopped,
+    # has the plant hand over its log and the recorder write it before it ends the rest.
+    with stops, stops.writing():
+        result = launch(
+            scenario,
+            out,
+            options,
+            kills=kills,
+            restarts=restarts,
+            remote=list(args.remote),
+            stop=lambda: stops.signal_name,
+        )
     plant = (result.nodes.get("plant") or [{}])[-1]
     misses = {r: s["deadline_misses"] for r, s in plant.get("robots", {}).items()}
-    print(f"{scenario.name} [launch, {args.clock} clock]: {result.status}")
-    print("deadline misses: " + ", ".join(f"{r} {n}" for r, n in misses.items()))
+    status = result.status + (f": {result.reason}" if result.reason else "")
+    print(f"{scenario.name} [launch, {args.clock} clock]: {status}")
+    if misses:
+        print("deadline misses: " + ", ".join(f"{r} {n}" for r, n in misses.items()))
     for event in result.events:
         print(f"{event['action']} {event['node']} at t = {event['t']:.2f} s")
-    if not args.no_plot and (out / "metrics.json").exists():
+    if not args.no_plot and not result.interrupted and (out / "metrics.json").exists():
         draw_figure(out)
     print(f"wrote {out}/")
+    if result.interrupted:
+        print(f"interrupted: {result.interrupted}; what ran is written", file=sys.stderr)
+        return EXIT_INTERRUPTED
     return EXIT_OK if result.status == "completed" else EXIT_FAILED
 
 

@@ -94,12 +94,12 @@ def _combined(infos: list[CompileInfo]) -> CompileInfo:
     )
 
 
-
 def _items(values: object) -> list[object]:
     """The items of a sequence, or ``[values]`` for anything that is not one."""
     if isinstance(values, list | tuple | np.ndarray):
         return list(values)
     return [values]
+
 
 @dataclass(frozen=True)
 class MPCSettings:

@@ -126,8 +126,12 @@ class ControllerNode:
             presence = Presence(net, self.name)
             self._presence = presence
             _log.info("controller %s ready (robots %s)", self.name, ", ".join(self.robots))
-            if not presence.wait_for([PLANT_NODE], self.options.startup_s):
-                raise TimeoutError("the plant did not come up")
+            deadline = time.monotonic() + self.options.startup_s
+            while not presence.wait_for([PLANT_NODE], 0.2):
+                if self._stop:
+                    break
+                if time.monotonic() > deadline:
+                    raise TimeoutError("the plant did not come up")
             self._serve(presence)
             _log.info("controller %s ending after %d steps", self.name, self.stats["steps"])
         finally:
@@ -136,9 +140,9 @@ class ControllerNode:
             self.stats["solve_ms"] = latency_summary(self._solve_ms)
             if presence is not None:
                 presence.close()
+            write_node_stats(self.options.stats_path, self.stats)
             net.close()
             _restore_signals(previous)
-            write_node_stats(self.options.stats_path, self.stats)
         return self.stats
 
     def _request_stop(self) -> None:

@@ -8,8 +8,7 @@ the place where a real leader robot's driver would publish instead.
 
 from __future__ import annotations
 
-import signal
-from types import FrameType
+import time
 from typing import Any
 
 from formation_mpc.runtime.mailbox import Mailbox
@@ -17,6 +16,7 @@ from formation_mpc.runtime.messages import CLOCK, ODOMETRY, encode_odometry
 from formation_mpc.runtime.options import LEADER_NODE, PLANT_NODE, NodeOptions
 from formation_mpc.runtime.presence import Presence
 from formation_mpc.runtime.stats import transport_summary, write_node_stats
+from formation_mpc.runtime.stopping import StopSignals
 from formation_mpc.runtime.wire import topic
 
 __all__ = ["LeaderNode"]
@@ -37,11 +37,10 @@ class LeaderNode:
 
     def run(self) -> dict[str, Any]:
         """Serve until the plant ends or a signal asks to stop; return the statistics."""
+        with StopSignals(self.mail.close):
+            return self._run()
 
-        def stop(_signum: int, _frame: FrameType | None) -> None:
-            self.mail.close()
-
-        previous = signal.signal(signal.SIGTERM, stop)
+    def _run(self) -> dict[str, Any]:
         net = self.options.transport(seed_offset=10_000, node=LEADER_NODE)
         stats: dict[str, Any] = {"node": LEADER_NODE, "published": 0}
         presence: Presence | None = None
@@ -49,7 +48,10 @@ class LeaderNode:
             odom = net.publisher(topic(LEADER_NODE, "odom"), ODOMETRY)
             net.subscribe("/clock", CLOCK, self.mail.receiver("clock", PLANT_NODE))
             presence = Presence(net, LEADER_NODE)
-            presence.wait_for([PLANT_NODE], self.options.startup_s)
+            deadline = time.monotonic() + self.options.startup_s
+            while not presence.wait_for([PLANT_NODE], 0.2):
+                if self.mail.closed or time.monotonic() > deadline:
+                    break
             serial = [0]
             while not self.mail.closed:
                 if not self.mail.wait(lambda: _newer(self.mail, serial[0]), 0.5):
@@ -75,9 +77,8 @@ class LeaderNode:
             stats["transport"] = transport_summary(net.stats)
             if presence is not None:
                 presence.close()
-            net.close()
-            signal.signal(signal.SIGTERM, previous)
             write_node_stats(self.options.stats_path, stats)
+            net.close()
         return stats
 
 

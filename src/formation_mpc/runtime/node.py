@@ -10,7 +10,11 @@ given ``--out``), ``recorder`` (writes the results folder ``--out`` from what th
 and the topics give it), ``leader``, ``controller`` (with ``--robot``: a team follower,
 or ``formation`` for a paper scenario) or ``relay`` (with ``--robot``: a real robot's
 driver's ``odom`` as the controllers' ``state``, see :mod:`~formation_mpc.runtime.relay`).
-The exit status is 0 when the node ended normally.
+The exit status is 0 when the node ended normally, 1 when its run did not complete (a plant
+or recorder whose run failed or was interrupted, its record written all the same),
+:data:`EXIT_ERROR` when the node itself failed (its last log line says why:
+``... ERROR plant failed: TransportError: ...``) and 130 when a signal stopped it before
+it had anything to save.
 """
 
 from __future__ import annotations
@@ -28,6 +32,12 @@ from formation_mpc.scenarios import load_scenario
 __all__ = ["add_network_arguments", "main", "options_from", "run_node"]
 
 ROLES = ("plant", "recorder", "leader", "controller", "relay")
+#: The exit status of a node that failed (an exception), apart from a run that did not
+#: complete (1): the launcher stops the launch when a node ends so.
+EXIT_ERROR = 3
+EXIT_INTERRUPTED = 130
+
+_log = logging.getLogger("formation_mpc.runtime.node")
 
 
 def add_network_arguments(parser: argparse.ArgumentParser) -> None:
@@ -120,10 +130,19 @@ def main(argv: Sequence[str] | None = None) -> int:
     logging.basicConfig(
         level=logging.INFO, format=f"%(asctime)s {args.role}:{args.robot} %(levelname)s %(message)s"
     )
-    scenario = load_scenario(args.scenario)
-    stats = run_node(
-        args.role, scenario, options_from(args, args.stats), robot=args.robot, out=args.out
-    )
+    name = args.robot or args.role
+    try:
+        scenario = load_scenario(args.scenario)
+        stats = run_node(
+            args.role, scenario, options_from(args, args.stats), robot=args.robot, out=args.out
+        )
+    except KeyboardInterrupt as exc:
+        _log.warning("%s stopped: %s", name, exc or "interrupted")
+        return EXIT_INTERRUPTED
+    except Exception as exc:
+        _log.info("%s failed; the traceback:", name, exc_info=True)
+        _log.error("%s failed: %s: %s", name, type(exc).__name__, " ".join(str(exc).split()))
+        return EXIT_ERROR
     return 0 if stats.get("status", "completed") == "completed" else 1
 
 

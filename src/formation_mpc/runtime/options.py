@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import ipaddress
+import math
+import re
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Literal, get_args
@@ -19,6 +22,7 @@ __all__ = [
     "ClockMode",
     "NodeOptions",
     "controller_nodes",
+    "endpoint_problem",
 ]
 
 ClockMode = Literal["lockstep", "real"]
@@ -96,6 +100,19 @@ class NodeOptions:
             raise ConfigurationError("rate", f"must be a positive number, got {self.rate!r}")
         if not self.wait_s > 0.0 or not self.startup_s > 0.0:
             raise ConfigurationError("wait_s", "waits must be positive")
+        if not 0.0 <= self.drop < 1.0:
+            raise ConfigurationError(
+                "--drop", f"must be a probability in [0, 1), got {self.drop!r}"
+            )
+        if not 0.0 <= self.latency_ms < math.inf:
+            raise ConfigurationError(
+                "--latency", f"must be a finite number of ms >= 0, got {self.latency_ms!r}"
+            )
+        for option, endpoints in (("--connect", self.connect), ("--listen", self.listen or ())):
+            for endpoint in endpoints:
+                problem = endpoint_problem(endpoint)
+                if problem:
+                    raise ConfigurationError(option, f"{endpoint!r}: {problem}")
 
     def transport(self, seed_offset: int = 0, node: str | None = None) -> Transport:
         """Open this node's transport (``node``: its name in rmw_zenoh's graph)."""
@@ -114,6 +131,43 @@ class NodeOptions:
     def wall_step(self, step: float) -> float:
         """Wall seconds of one control step on the real clock."""
         return step / self.rate
+
+
+#: Zenoh's link protocols whose address is ``host:port``.
+_IP_PROTOCOLS = ("tcp", "udp", "tls", "quic", "ws")
+_HOSTNAME = re.compile(r"[A-Za-z0-9]([A-Za-z0-9-]{0,62})(\.[A-Za-z0-9]([A-Za-z0-9-]{0,62}))*\.?")
+
+
+def endpoint_problem(endpoint: str) -> str:
+    """What is wrong with a zenoh endpoint's syntax (``tcp/127.0.0.1:7447``), or ``""``.
+
+    Only the form is checked (protocol, host, port; an IP address must be one): a name that
+    does not resolve, or a port in use, is the transport's to find.
+    """
+    locator = endpoint.split("#", 1)[0].split("?", 1)[0]
+    proto, sep, address = locator.partition("/")
+    if not sep or not proto or not address:
+        return "expected PROTOCOL/ADDRESS such as tcp/127.0.0.1:7447"
+    if proto not in _IP_PROTOCOLS:
+        return ""  # unixsock-stream/PATH, serial/..., ...: not checked here
+    host, colon, port = address.rpartition(":")
+    if not colon or not port.isdigit() or not 0 <= int(port) <= 65535:
+        return "expected HOST:PORT after the protocol, the port a number from 0 to 65535"
+    if host.startswith("[") and host.endswith("]"):
+        try:
+            ipaddress.IPv6Address(host[1:-1].split("%", 1)[0])
+        except ValueError:
+            return f"{host} is not an IPv6 address"
+        return ""
+    if re.fullmatch(r"[0-9.]+", host):
+        try:
+            ipaddress.IPv4Address(host)
+        except ValueError:
+            return f"{host} is not an IPv4 address"
+        return ""
+    if not _HOSTNAME.fullmatch(host):
+        return f"{host!r} is not a host name or an IP address"
+    return ""
 
 
 def controller_nodes(scenario: Any) -> dict[str, list[str]]:

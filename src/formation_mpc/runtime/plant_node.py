@@ -24,10 +24,8 @@ from __future__ import annotations
 
 import logging
 import math
-import signal
 import time
 from pathlib import Path
-from types import FrameType
 from typing import Any
 
 import numpy as np
@@ -52,6 +50,7 @@ from formation_mpc.runtime.presence import Presence
 from formation_mpc.runtime.runlog import encode_log, record_key
 from formation_mpc.runtime.stats import latency_summary, transport_summary, write_node_stats
 from formation_mpc.runtime.steprecord import step_info_from_json
+from formation_mpc.runtime.stopping import StopSignals
 from formation_mpc.runtime.transport import Transport
 from formation_mpc.runtime.wire import (
     COMMANDS_KEY,
@@ -323,8 +322,16 @@ class PlantNode:
         self.out_dir = None if out_dir is None else Path(out_dir)
 
     def run(self) -> dict[str, Any]:
-        """Wait for the nodes, run the loop, hand over the results; return the statistics."""
-        previous = signal.signal(signal.SIGTERM, _interrupt)
+        """Wait for the nodes, run the loop, hand over the results; return the statistics.
+
+        SIGINT or SIGTERM (see :class:`~formation_mpc.runtime.stopping.StopSignals`) stops
+        the loop where it is: the run so far is handed over (or written) as usual, marked
+        ``interrupted`` with the time; further signals wait for that, but a third.
+        """
+        with StopSignals(raising=True) as stops:
+            return self._run(stops)
+
+    def _run(self, stops: StopSignals) -> dict[str, Any]:
         net = self.options.transport(node=PLANT_NODE)
         presence = Presence(net, None)
         remote = RemoteControllers(self.scenario, net, presence, self.options)
@@ -340,10 +347,13 @@ class PlantNode:
                 raise TimeoutError(f"nodes did not come up: {', '.join(missing)}")
             t0 = time.monotonic()
             result = simulate(self.scenario, remote)
+            stops.raising = False  # from here on a signal waits for the handover
             stats["wall_s"] = time.monotonic() - t0
             remote.applied = result.commands[-1] if len(result.commands) else remote.applied
             remote.publish(len(result.commands), float(result.times[-1]), result.follower_poses[-1])
             stats.update(status=result.status, reason=result.reason, steps=len(result.commands))
+            if stops.requested:
+                stats["signal"] = stops.signal_name
             if self.out_dir is not None:
                 write_run(result, self.out_dir, self.scenario.to_yaml())
             queryable = _serve_log(net, encode_log(result, remote.name))
@@ -351,15 +361,15 @@ class PlantNode:
                 stats["handed_over"] = presence.wait_gone(RECORDER_NODE, _HANDOVER_S)
             own.close()
         finally:
+            stops.raising = False
             if queryable is not None:
                 queryable.undeclare()
             remote.mail.close()
             stats["robots"] = remote.summary()
             stats["transport"] = transport_summary(net.stats)
+            write_node_stats(self.options.stats_path, stats)
             presence.close()
             net.close()
-            signal.signal(signal.SIGTERM, previous)
-            write_node_stats(self.options.stats_path, stats)
         return stats
 
 
@@ -374,7 +384,3 @@ def _serve_log(net: Transport, payload: bytes) -> Any:
             _log.warning("could not answer a query for the run's log", exc_info=True)
 
     return net.session.declare_queryable(key, answer)
-
-
-def _interrupt(_signum: int, _frame: FrameType | None) -> None:
-    raise KeyboardInterrupt

@@ -18,10 +18,8 @@ from __future__ import annotations
 
 import json
 import logging
-import signal
 import time
 from pathlib import Path
-from types import FrameType
 from typing import Any
 
 from formation_mpc.results.files import atomic_write_text, write_metrics, write_run
@@ -30,6 +28,7 @@ from formation_mpc.runtime.options import PLANT_NODE, RECORDER_NODE, NodeOptions
 from formation_mpc.runtime.presence import Presence
 from formation_mpc.runtime.runlog import ReceivedLog, decode_log, record_key, record_of
 from formation_mpc.runtime.stats import transport_summary, write_node_stats
+from formation_mpc.runtime.stopping import StopSignals
 from formation_mpc.runtime.topicstats import TopicStats
 from formation_mpc.runtime.transport import Transport
 
@@ -40,6 +39,8 @@ _log = logging.getLogger(__name__)
 #: How often the recorder asks the plant for the log, and how long one query may take.
 _POLL_S = 0.2
 _QUERY_S = 5.0
+#: Longest the recorder waits for the plant's log once it was asked to stop.
+_STOPPING_S = 60.0
 
 
 def fetch_log(net: Transport, timeout_s: float = _QUERY_S) -> ReceivedLog | None:
@@ -71,10 +72,21 @@ class RecorderNode:
         self.out_dir = Path(out_dir)
         self.nodes = list(controller_nodes(scenario))
         self.events: list[dict[str, Any]] = []
+        self._stops = StopSignals()
 
     def run(self) -> dict[str, Any]:
-        """Record until the plant hands over the log; write the folder; return statistics."""
-        previous = signal.signal(signal.SIGTERM, _interrupt)
+        """Record until the plant hands over the log; write the folder; return statistics.
+
+        SIGINT or SIGTERM does not cut the record short: the recorder goes on waiting for
+        the plant's log (a stopped plant hands over what it ran, marked ``interrupted``)
+        while the plant is alive, at most :data:`_STOPPING_S` seconds, and writes the folder.
+        A third signal stops it at once.
+        """
+        with StopSignals() as stops:
+            return self._run(stops)
+
+    def _run(self, stops: StopSignals) -> dict[str, Any]:
+        self._stops = stops
         net = self.options.transport(seed_offset=20_000, node=RECORDER_NODE)
         stats: dict[str, Any] = {"node": RECORDER_NODE, "status": "failed"}
         watch: Presence | None = None
@@ -84,8 +96,12 @@ class RecorderNode:
             topics = TopicStats(net, list(self.scenario.follower_names), self.nodes)
             watch = Presence(net, None)
             own = Presence(net, RECORDER_NODE)
-            if not watch.wait_for([PLANT_NODE], self.options.startup_s):
-                raise TimeoutError("the plant did not come up")
+            deadline = time.monotonic() + self.options.startup_s
+            while not watch.wait_for([PLANT_NODE], _POLL_S):
+                if stops.requested:
+                    raise KeyboardInterrupt(f"{stops.signal_name} before the plant came up")
+                if time.monotonic() > deadline:
+                    raise TimeoutError("the plant did not come up")
             received = self._await_log(net, watch, topics)
             own.close()  # the plant may go: the log is here
             result = record_of(self.scenario, received)
@@ -104,21 +120,28 @@ class RecorderNode:
             for presence in (own, watch):
                 if presence is not None:
                     presence.close()
-            net.close()
-            signal.signal(signal.SIGTERM, previous)
             write_node_stats(self.options.stats_path, stats)
+            net.close()
         return stats
 
     def _await_log(self, net: Transport, watch: Presence, topics: TopicStats) -> ReceivedLog:
         """Watch the nodes until the plant serves the log (it does once its loop ended)."""
         alive: set[str] = set()
         seen: set[str] = set()  # a node's first coming up is the start, not an event
+        stopped_at: float | None = None
         while True:
             received = fetch_log(net)
             if received is not None:
                 return received
             if not watch.is_alive(PLANT_NODE):
                 raise RuntimeError("the plant ended without handing over the run's log")
+            if self._stops.requested:
+                stopped_at = stopped_at if stopped_at is not None else time.monotonic()
+                if time.monotonic() - stopped_at > _STOPPING_S:
+                    raise KeyboardInterrupt(
+                        f"{self._stops.signal_name}: the plant did not hand over its log "
+                        f"within {_STOPPING_S:.0f} s"
+                    )
             deadline = time.monotonic() + _POLL_S
             while time.monotonic() < deadline:
                 now = set(watch.alive() & set(self.nodes))
@@ -134,7 +157,3 @@ class RecorderNode:
     def _event(self, t: float | None, node: str, kind: str) -> None:
         _log.info("%s %s at t = %s", node, kind, t)
         self.events.append({"t": 0.0 if t is None else t, "node": node, "kind": kind})
-
-
-def _interrupt(_signum: int, _frame: FrameType | None) -> None:
-    raise KeyboardInterrupt

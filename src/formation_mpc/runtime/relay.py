@@ -12,8 +12,6 @@ only once per step: the first message of each new step.
 from __future__ import annotations
 
 import math
-import signal
-from types import FrameType
 from typing import Any
 
 import numpy as np
@@ -23,6 +21,7 @@ from formation_mpc.runtime.messages import ODOMETRY, Odometry
 from formation_mpc.runtime.options import NodeOptions
 from formation_mpc.runtime.presence import Presence
 from formation_mpc.runtime.stats import transport_summary, write_node_stats
+from formation_mpc.runtime.stopping import StopSignals
 from formation_mpc.runtime.transport import Publisher
 from formation_mpc.runtime.wire import STATE, encode_state, topic
 
@@ -69,11 +68,10 @@ class OdomRelay:
 
     def run(self) -> dict[str, Any]:
         """Relay until a signal asks to stop; return the statistics."""
+        with StopSignals(self.mail.close):
+            return self._run()
 
-        def stop(_signum: int, _frame: FrameType | None) -> None:
-            self.mail.close()
-
-        previous = signal.signal(signal.SIGTERM, stop)
+    def _run(self) -> dict[str, Any]:
         net = self.options.transport(node=f"relay_{self.robot}")
         presence: Presence | None = None
         try:
@@ -86,7 +84,6 @@ class OdomRelay:
             self.stats["transport"] = transport_summary(net.stats)
             if presence is not None:
                 presence.close()
-            net.close()
-            signal.signal(signal.SIGTERM, previous)
             write_node_stats(self.options.stats_path, self.stats)
+            net.close()
         return self.stats
