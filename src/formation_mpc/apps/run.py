@@ -21,10 +21,11 @@ import threading
 import time
 from collections.abc import Callable, Iterator
 from pathlib import Path
-from types import FrameType, TracebackType
+from types import FrameType
 from typing import Any
 
 from formation_mpc.core.errors import FormationMPCError, OutputError
+from formation_mpc.core.signals import CaughtSignals
 from formation_mpc.plots.figure import plot_result
 from formation_mpc.results.certificate import certificate_line
 from formation_mpc.results.files import (
@@ -57,15 +58,13 @@ Progress = Callable[[int, int], None]
 
 #: Runs of more steps than this get a note on their length before they start.
 LONG_RUN_STEPS = 10_000
-#: The signal that stops a command at once, even while it writes (the third).
-_FORCE_AFTER = 3
 #: Seconds between two progress lines when stderr is not a terminal.
 _PLAIN_EVERY = 10.0
 #: Followers named one by one in the summary line; larger teams are summarised.
 _NAMED_FOLLOWERS = 4
 
 
-class StopRequests:
+class StopRequests(CaughtSignals):
     """SIGINT and SIGTERM as one stop request, that never cuts a step or a write short.
 
     Used as a context manager around a command's work (in the main thread; elsewhere it
@@ -84,11 +83,9 @@ class StopRequests:
     """
 
     def __init__(self) -> None:
-        self.signals: list[int] = []
+        super().__init__()
         self.saving = False
-        self._previous: dict[int, Any] = {}
         self._told = False
-        self._depth = 0
         self._raised = False
 
     @staticmethod
@@ -100,26 +97,6 @@ class StopRequests:
         """
         owner = getattr(signal.getsignal(signal.SIGINT), "__self__", None)
         return owner if isinstance(owner, StopRequests) else StopRequests()
-
-    def __enter__(self) -> StopRequests:
-        self._depth += 1
-        if self._depth == 1 and threading.current_thread() is threading.main_thread():
-            for sig in (signal.SIGINT, signal.SIGTERM):
-                self._previous[sig] = signal.signal(sig, self._on_signal)
-        return self
-
-    def __exit__(
-        self,
-        exc_type: type[BaseException] | None,
-        exc: BaseException | None,
-        tb: TracebackType | None,
-    ) -> None:
-        self._depth -= 1
-        if self._depth > 0:
-            return
-        for sig, handler in self._previous.items():
-            signal.signal(sig, handler)
-        self._previous.clear()
 
     def checkpoint(self, k: int = 0, n: int = -1) -> None:
         """After step ``k`` of ``n``: raise :class:`KeyboardInterrupt` if a stop was asked.
@@ -138,9 +115,7 @@ class StopRequests:
         self._previous.clear()
 
     def _on_signal(self, signum: int, _frame: FrameType | None) -> None:
-        self.signals.append(signum)
-        if len(self.signals) >= _FORCE_AFTER:  # the user insists: stop where we are
-            raise KeyboardInterrupt(f"{signal.Signals(signum).name} x{len(self.signals)}")
+        super()._on_signal(signum, _frame)  # counts it; the third raises
         if self.saving or len(self.signals) > 1:
             if not self._told:
                 self._told = True
@@ -151,16 +126,6 @@ class StopRequests:
                 )
             return
         raise KeyboardInterrupt(signal.Signals(signum).name)
-
-    @property
-    def requested(self) -> bool:
-        """Whether a stop was asked for."""
-        return bool(self.signals)
-
-    @property
-    def signal_name(self) -> str:
-        """The first signal's name (``SIGINT``), or ``""``."""
-        return signal.Signals(self.signals[0]).name if self.signals else ""
 
     @contextlib.contextmanager
     def writing(self) -> Iterator[None]:

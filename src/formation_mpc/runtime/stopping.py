@@ -16,18 +16,15 @@ cleared then: it happens once); otherwise it is only noted for the node to poll
 from __future__ import annotations
 
 import signal
-import threading
 from collections.abc import Callable
-from types import FrameType, TracebackType
-from typing import Any
+from types import FrameType
+
+from formation_mpc.core.signals import CaughtSignals
 
 __all__ = ["StopSignals"]
 
-#: The signal that stops a node at once (the third).
-_FORCE_AFTER = 3
 
-
-class StopSignals:
+class StopSignals(CaughtSignals):
     """SIGINT and SIGTERM as one stop request (a context manager; main thread only).
 
     Args:
@@ -40,42 +37,13 @@ class StopSignals:
     """
 
     def __init__(self, on_stop: Callable[[], None] | None = None, *, raising: bool = False):
+        super().__init__()
         self.on_stop = on_stop
         self.raising = raising
-        self.signals: list[int] = []
-        self._previous: dict[int, Any] = {}
-
-    def __enter__(self) -> StopSignals:
-        if threading.current_thread() is threading.main_thread():
-            for sig in (signal.SIGINT, signal.SIGTERM):
-                self._previous[sig] = signal.signal(sig, self._on_signal)
-        return self
-
-    def __exit__(
-        self,
-        exc_type: type[BaseException] | None,
-        exc: BaseException | None,
-        tb: TracebackType | None,
-    ) -> None:
-        for sig, handler in self._previous.items():
-            signal.signal(sig, handler)
-        self._previous.clear()
-
-    @property
-    def requested(self) -> bool:
-        """Whether a stop was asked for."""
-        return bool(self.signals)
-
-    @property
-    def signal_name(self) -> str:
-        """The first signal's name (``SIGTERM``), or ``""``."""
-        return signal.Signals(self.signals[0]).name if self.signals else ""
 
     def _on_signal(self, signum: int, _frame: FrameType | None) -> None:
-        self.signals.append(signum)
+        super()._on_signal(signum, _frame)  # counts it; the third raises
         name = signal.Signals(signum).name
-        if len(self.signals) >= _FORCE_AFTER:
-            raise KeyboardInterrupt(f"{name} x{len(self.signals)}")
         if len(self.signals) > 1:
             return
         if self.on_stop is not None:
