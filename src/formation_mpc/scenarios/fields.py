@@ -407,32 +407,18 @@ TurnRate = Annotated[
     BeforeValidator(to_number),
     AfterValidator(magnitude_at_most(MAX_RATE, "rad/s", "as robot.w_max")),
 ]
+_weight_at_most = at_most(MAX_WEIGHT, "", "costs are squares times weights")
 #: A weight or gain of a cost term, at most :data:`MAX_WEIGHT` (its sign checked elsewhere).
-CostWeight = Annotated[
-    float,
-    BeforeValidator(to_number),
-    AfterValidator(at_most(MAX_WEIGHT, "", "costs are squares times weights")),
-]
+CostWeight = Annotated[float, BeforeValidator(to_number), AfterValidator(_weight_at_most)]
 #: A weight of a cost term, > 0 and at most :data:`MAX_WEIGHT`.
 PositiveWeight = Annotated[
     float,
     BeforeValidator(to_number),
     AfterValidator(_positive),
-    AfterValidator(at_most(MAX_WEIGHT, "", "costs are squares times weights")),
+    AfterValidator(_weight_at_most),
 ]
 #: Diagonal weights, one positive number per formation state.
-Weights = Annotated[
-    tuple[
-        Annotated[
-            float,
-            BeforeValidator(to_number),
-            AfterValidator(_positive),
-            AfterValidator(at_most(MAX_WEIGHT, "", "costs are squares times weights")),
-        ],
-        ...,
-    ],
-    BeforeValidator(sequence),
-]
+Weights = Annotated[tuple[PositiveWeight, ...], BeforeValidator(sequence)]
 ScenarioName = Annotated[
     str,
     AfterValidator(
