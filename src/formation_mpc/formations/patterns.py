@@ -305,8 +305,8 @@ def slot_sides(links: Sequence[Link] | FormationGraph, d: float) -> dict[str, in
 
     Returns:
         The l-l links' followers and their sides; empty when the slots cannot be placed
-        (:func:`pattern_slots` raises), and without a follower whose slot's hand point is
-        within ``1e-9`` m of its refs' line or whose two intersections are about as far back.
+        (:func:`pattern_slots` raises), and without a follower whose two intersections are
+        about as far back.
     """
     graph = _graph(links)
     try:
@@ -322,10 +322,6 @@ def slot_sides(links: Sequence[Link] | FormationGraph, d: float) -> dict[str, in
         a, b = centres[lk.refs[0]], centres[lk.refs[1]]
         left, right, _, _ = circle_points(a, b, *lk.desired)
         if abs(left[0] - right[0]) <= SIDE_TIE * float(np.hypot(*(left - right))):
-            continue  # neither is behind: no side to prefer
-        hand = centres[name] + np.array([d, 0.0])  # every slot heads as the leader, along +x
-        ex, ey = b - a
-        offset = ex * (hand[1] - a[1]) - ey * (hand[0] - a[0])
-        if abs(offset) > 1e-9:
-            sides[name] = 1 if offset > 0 else -1
+            continue  # neither is behind (or they are one point): no side to prefer
+        sides[name] = choose_side(left, right, 0.0)  # pattern_slots' choice, heading along +x
     return sides
