@@ -17,7 +17,21 @@ from pydantic import BaseModel, ValidationError
 from formation_mpc.scenarios.fields import PROBLEMS_KIND, describe
 from formation_mpc.scenarios.leader import LEADER_PATHS
 
-__all__ = ["problems_from_validation_error"]
+__all__ = ["problems_from_validation_error", "type_message"]
+
+
+def type_message(kind: str, value: object) -> str | None:
+    """Pydantic's error of a value of the wrong type in plain words (``None``: not one).
+
+    ``kind`` is the error's ``type``; the value is shown cut short (:func:`describe`).
+    """
+    expected = {
+        "tuple_type": "a list",
+        "list_type": "a list",
+        "string_type": "text",
+        "bool_type": "true or false",
+    }.get(kind)
+    return None if expected is None else f"expected {expected}, got {describe(value)}"
 
 
 def _suggest(word: str, choices: tuple[str, ...] | list[str]) -> str:
@@ -157,17 +171,14 @@ def _convert(root: type[BaseModel], err: Mapping[str, Any]) -> list[tuple[str, s
         "model_type": f"expected a mapping of keys to values, got {describe(value)}",
         "model_attributes_type": f"expected a mapping of keys to values, got {describe(value)}",
         "dict_type": f"expected a mapping of keys to values, got {describe(value)}",
-        "tuple_type": f"expected a list, got {describe(value)}",
-        "list_type": f"expected a list, got {describe(value)}",
-        "string_type": f"expected text, got {describe(value)}",
-        "bool_type": f"expected true or false, got {describe(value)}",
         "too_long": f"expected at most {ctx.get('max_length')} values, "
         f"got {ctx.get('actual_length')}",
         "too_short": f"expected at least {ctx.get('min_length')} values, "
         f"got {ctx.get('actual_length')}",
     }
-    if kind in messages:
-        return [(field or "scenario", messages[kind])]
+    message = messages.get(kind) or type_message(kind, value)
+    if message is not None:
+        return [(field or "scenario", message)]
     if kind in ("value_error", "assertion_error") and "error" in ctx:
         return [(field or "scenario", str(ctx["error"]))]
     return [(field or "scenario", str(err.get("msg", kind)))]

@@ -48,7 +48,7 @@ from pydantic import (
 
 from formation_mpc.core.errors import ScenarioError
 from formation_mpc.scenarios import parse_number
-from formation_mpc.scenarios.fields import describe
+from formation_mpc.scenarios.errors import type_message
 
 __all__ = [
     "START_AXIS",
@@ -540,15 +540,9 @@ def _problem(
         return field, f"unknown value {err.get('input')!r} (choose one of {expected})"
     if kind in ("model_type", "dict_type", "model_attributes_type"):
         return field, f"expected a mapping of keys to values, got {err.get('input')!r}"
-    shown = describe(err.get("input"))  # cut short: the input may be a huge list
-    plain = {
-        "string_type": f"expected text, got {shown}",
-        "tuple_type": f"expected a list, got {shown}",
-        "list_type": f"expected a list, got {shown}",
-        "bool_type": f"expected true or false, got {shown}",
-    }
-    if kind in plain:
-        return field, plain[kind]
+    plain = type_message(kind, err.get("input"))
+    if plain is not None:
+        return field, plain
     message = str(err.get("msg", kind))
     for lead in ("Value error, ", "Assertion failed, "):
         message = message.removeprefix(lead)
