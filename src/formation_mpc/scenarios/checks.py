@@ -344,6 +344,14 @@ def weights_fit(mpc: MpcConfig, data: Mapping[str, Any]) -> MpcConfig:
     return mpc
 
 
+def _delay_too_long(delay: int, step: float, steps: int) -> str:
+    """Why an input delay of ``delay`` steps does not fit a run of ``steps``."""
+    return (
+        f"{delay} control steps ({fmt(delay * step)} s) is as long as the whole run "
+        f"({steps} steps of {fmt(step)} s); allowed: 0 <= input_delay < {max(steps, 1)}"
+    )
+
+
 def delay_fits(disturbances: DisturbancesConfig, data: Mapping[str, Any]) -> DisturbancesConfig:
     """The disturbances section: an input delay shorter than the run."""
     duration, mpc = data.get("duration"), data.get("mpc")
@@ -355,15 +363,7 @@ def delay_fits(disturbances: DisturbancesConfig, data: Mapping[str, Any]) -> Dis
     steps = round(ratio)
     if disturbances.input_delay >= max(steps, 1):
         raise problem_error(
-            [
-                (
-                    "input_delay",
-                    f"{disturbances.input_delay} control steps "
-                    f"({fmt(disturbances.input_delay * mpc.step)} s) is as long as the "
-                    f"whole run ({steps} steps of {fmt(mpc.step)} s); "
-                    f"allowed: 0 <= input_delay < {max(steps, 1)}",
-                )
-            ]
+            [("input_delay", _delay_too_long(disturbances.input_delay, mpc.step, steps))]
         )
     return disturbances
 
@@ -400,14 +400,8 @@ def run_problems(scenario: Scenario) -> list[tuple[str, str]]:
         problems.append(("mpc.input_delay", "not yet supported for model team; allowed: 0"))
     elif 1 <= round(steps) <= MAX_RUN_STEPS and scenario.mpc.input_delay >= round(steps):
         # The MPC predicts through the commands in flight: one per step of the delay.
-        problems.append(
-            (
-                "mpc.input_delay",
-                f"{scenario.mpc.input_delay} control steps "
-                f"({fmt(scenario.mpc.input_delay * scenario.mpc.step)} s) is as long as the "
-                f"whole run ({round(steps)} steps); allowed: 0 <= input_delay < {round(steps)}",
-            )
-        )
+        delay = _delay_too_long(scenario.mpc.input_delay, scenario.mpc.step, round(steps))
+        problems.append(("mpc.input_delay", delay))
     if scenario.model == TEAM_MODEL and scenario.safety_radius is not None and not problems:
         problem = safety_problem(scenario, scenario.safety_radius)
         if problem is not None:
