@@ -132,6 +132,9 @@ class FormationModel(ABC):
     side_margin: float = 0.0
     #: The weight of that term (per m^2 s).
     side_weight: float = 0.0
+    #: Over how much (m) onto the other side of the line the term's return gate ramps from
+    #: 0 to 1 (``MPCProblem.side_residual``).
+    return_ramp: float = 0.1
 
     def side_gate(self, leader: ca.SX, desired: ca.SX) -> ca.SX:
         """Where the side-keeping term acts, from 0 (not at all) to 1 (fully; the default)."""

@@ -37,9 +37,11 @@ the slots are well apart, so a follower that obstacles or neighbours push toward
 of a slot that exists is left to the distances (gated so: ungated, the term fought the
 avoidance terms in ``team-stress-12``'s squeezes and doubled its chatter). A slot nearer
 the line than the margin is held at the margin; the feasibility check warns of one
-(``near_line``). A follower pushed further than the margin onto the other side (the mirror
-image of its slot, which the distances cannot tell from it) gets the term ungated, which
-brings it back across the line (:meth:`~formation_mpc.mpc.problem.MPCProblem.side_held`).
+(``near_line``). Where a plan goes onto the other side of the line (towards the mirror
+image of its slot, which the distances cannot tell from it), the term acts there ungated,
+ramping in over :attr:`~formation_mpc.formations.base.FormationModel.return_ramp`, and
+brings the follower back across the line
+(:meth:`~formation_mpc.mpc.problem.MPCProblem.side_residual`).
 """
 
 from __future__ import annotations

@@ -647,9 +647,9 @@ class MPCProblem:
         residuals.append(np.sqrt(simpson[0]) * sqrtP * z0)
         # The side of the reference line the follower holds, which the plan keeps (a
         # model with mirror-image slots; see FormationModel.side_margin and side_held).
-        side = wrong = None
+        side = held = None
         if self.has_side:
-            side, wrong = self.side_held(leader_q[0], poses, parts["side_start"])
+            side, held = self.side_held(leader_q[0], poses, parts["side_start"])
         for n in range(N):
             un = u[n * nu : (n + 1) * nu]
             mids, ends = [], []
@@ -674,7 +674,7 @@ class MPCProblem:
             if side is not None:
                 for k, pk in ((2 * n + 1, mid), (2 * n + 2, poses)):
                     avoid.append(
-                        self.side_residual(side, leader_q[k], pk, desired, simpson[k], wrong)
+                        self.side_residual(side, leader_q[k], pk, desired, simpson[k], held)
                     )
             node_poses.append(poses)
             node_z.append(z_end)
@@ -911,7 +911,7 @@ class MPCProblem:
         )
 
     def side_held(self, leader: Any, poses: Any, start: Any) -> tuple[Any, Any]:
-        """The side of the reference line the follower keeps, and whether it is on the other.
+        """The side of the reference line the follower keeps, and that side if it is held.
 
         The side (+1 left, -1 right) is ``start``, the parameter :meth:`pack` takes as
         ``side_start``: in a team, its slot's side
@@ -921,35 +921,40 @@ class MPCProblem:
         (:meth:`FormationModel.side_offset`); a follower exactly on the line (or refs at one
         point) keeps the left, so that the term always has a side to hold.
 
-        The second value is 1 where the follower is more than the margin onto the other
-        side than it started on: there the two distances hold it at the mirror image of its
-        slot, which they cannot tell from its slot, so the side-keeping term acts ungated
-        and brings it back (:meth:`side_residual`).
+        The second value is the side where it comes from ``start``, 0 where it is only the
+        side the follower is on now: :meth:`side_residual` brings a follower back from the
+        other side of a held side only.
         """
         offset = self.model.side_offset(leader, poses)
         assert offset is not None
-        margin = self.model.side_margin
         now = ca.if_else(offset >= 0, 1.0, -1.0)
         side = ca.if_else(start > 0, 1.0, ca.if_else(start < 0, -1.0, now))
-        wrong = ca.logic_or(
-            ca.logic_and(start > 0, offset < -margin), ca.logic_and(start < 0, offset > margin)
-        )
-        return side, wrong
+        held = ca.if_else(start == 0, 0.0, side)
+        return side, held
 
     def side_residual(
-        self, side: Any, leader: Any, poses: Any, desired: Any, weight: Any, wrong: Any = 0
+        self, side: Any, leader: Any, poses: Any, desired: Any, weight: Any, held: Any = 0
     ) -> Any:
         """``sqrt(side_weight w) gate max(0, side_margin - side offset)`` at one instant.
 
-        ``gate`` is the model's :meth:`~FormationModel.side_gate`, or 1 where ``wrong``
-        (see :meth:`side_held`).
+        ``gate`` is the larger of the model's :meth:`~FormationModel.side_gate` and the
+        return gate: 0 on a ``held`` side (see :meth:`side_held`), ramping from 0 on the
+        line to 1 at :attr:`~FormationModel.return_ramp` onto the other side.
+        There the two distances would hold the follower at the mirror image of its slot,
+        which they cannot tell from its slot, so the term acts ungated and brings it back.
+        The gate is taken at each predicted instant, so the cost is continuous in the plan
+        and in the measured pose. One switched on for the whole horizon by the measured
+        pose alone, once that was more than the margin over, made a follower near the margin
+        whose refs' line swept to and fro across it brake and drive on alternate steps
+        (``v`` 0.8, 0, 0.8, 0.54 m/s).
         """
         m = self.model
         offset = m.side_offset(leader, poses)
         gate = m.side_gate(leader, desired)
         assert offset is not None and gate is not None
+        back = ca.fmin(1.0, ca.fmax(0.0, -held * offset / m.return_ramp))
         gap = ca.fmax(0.0, m.side_margin - side * offset)
-        return ca.sqrt(m.side_weight * weight) * ca.fmax(gate, wrong) * gap
+        return ca.sqrt(m.side_weight * weight) * ca.fmax(gate, back) * gap
 
     def _avoidance_residuals(
         self, poses: ca.SX, neighbors: ca.SX, obstacles: ca.SX, weight: float

@@ -168,8 +168,8 @@ class ShootingQP:
         nb_mid = q[off : off + 2 * prob.n_nb]
         nb_end = q[off + 2 * prob.n_nb : off + 4 * prob.n_nb]
         obst = q[off + 4 * prob.n_nb : off + 4 * prob.n_nb + 3 * prob.n_ob]
-        # The side held and whether the follower is on the other one (see MPCProblem).
-        side, wrong = (q[-2], q[-1]) if prob.has_side else (None, None)
+        # The side kept, and that side where it is held (see MPCProblem.side_held).
+        side, held = (q[-2], q[-1]) if prob.has_side else (None, None)
         poses = x[: self.n_pose]
         mids, ends = [], []
         for f in range(nf):
@@ -187,7 +187,7 @@ class ShootingQP:
             r.append(self._avoid(end, nb_end, obst, w_end))
         if side is not None:
             for lead, pk, w in ((lead_mid, mid, w_mid), (lead_end, end, w_end)):
-                r.append(prob.side_residual(side, lead, pk, desired, w, wrong))
+                r.append(prob.side_residual(side, lead, pk, desired, w, held))
         x_next = end
         if self.has_rate:
             x_next = ca.vertcat(end, u)
@@ -300,8 +300,8 @@ class ShootingQP:
             ca.repmat(parts["obst"], 1, N),
         )
         if prob.has_side:
-            side, wrong = prob.side_held(parts["lead"][:, 0], parts["poses0"], parts["side_start"])
-            Q = ca.vertcat(Q, ca.repmat(side, 1, N), ca.repmat(wrong, 1, N))
+            side, held = prob.side_held(parts["lead"][:, 0], parts["poses0"], parts["side_start"])
+            Q = ca.vertcat(Q, ca.repmat(side, 1, N), ca.repmat(held, 1, N))
         x0 = ca.vertcat(parts["poses0"], parts["u_last"]) if self.has_rate else parts["poses0"]
         U = ca.reshape(u, nu, N)
         # The prediction of the current plan: one interval at a time (mapaccum), so that
