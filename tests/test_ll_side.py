@@ -272,3 +272,65 @@ def test_refs_one_behind_the_other_leave_the_side_to_the_start(tmp_path):
     assert end[c, 1] > 0.2 and end[e, 1] < -0.2
     gaps = np.linalg.norm(res.follower_poses[:, c, :2] - res.follower_poses[:, e, :2], axis=1)
     assert gaps.min() > 0.3
+
+
+@pytest.mark.parametrize("side", [-1, 1])
+def test_the_cost_is_continuous_in_the_pose_across_the_refs_line(side):
+    # The term that brings a follower back from the other side ramps in, instant by
+    # instant, past the line. A gate switched on for the whole horizon by the measured
+    # pose alone, once that was 5 cm over, made the cost of one plan jump by about
+    # 10 * 2 s * (0.1 m)^2 = 0.2 there, and a follower near it brake and drive on
+    # alternate steps. Here the refs' slots exist (the side gate is 0), the plan is held
+    # fixed, and the follower's hand point is moved across the line in 0.1 mm steps, from
+    # 0.05 m on its own side to 0.15 m on the other.
+    from formation_mpc.mpc.problem import MPCProblem
+
+    problem = MPCProblem(
+        DistanceDistanceModel(ROBOT.d, (0.5, 0.5)), ROBOT, MPCSettings(), compile=False
+    )
+    c = FormationMPC(problem.model, ROBOT, MPCSettings(), compile=False, problem=problem)
+    track = _steady_track(c, 0.0)
+    plan = np.tile([SPEED, 0.0], problem.N)
+    # The hand point's offset along the drive: > 0 ahead of the pair, the held side's other.
+    offsets = -side * np.arange(-0.05, 0.15, 1e-4)
+    costs = []
+    for h in offsets:
+        pose = np.array([[h - ROBOT.d, 0.0, 0.0]])
+        p = problem.pack(pose, track.poses, track.inputs, side_start=float(side))
+        costs.append(problem.cost(plan, p))
+    jumps = np.abs(np.diff(costs))
+    # No step of the cost above 5e-3 per 0.1 mm (a slope of 50 per metre): the steepest,
+    # where the ramp reaches 1 at 0.1 m over, measured 1.5e-3; the old gate's step, 0.197
+    # at 0.05 m, fails it 40 times over.
+    assert jumps.max() < 5e-3
+    # And the term acts: on the other side the cost rises well above that on its own.
+    assert costs[-1] > costs[0] + 0.1
+
+
+def test_a_back_robot_that_its_refs_line_sweeps_across_does_not_chatter(tmp_path):
+    # A diamond of three drawn at random (benchmarks/team_chatter_study.py, --random 24
+    # --seed 1, its seventh team), started 1 m behind its slots: the back robot f3, catching
+    # up, drove across its refs' line while that line moved on. Near 5 cm over, the old
+    # gate switched on and off from step to step, and f3's speed went 0.8, 0, 0.8, 0.54 m/s
+    # at 16.2 to 16.6 s (3 chatter steps in the 60 s run; 6 a minute in these 30 s, with
+    # the two obstacles that come later left out). Now none.
+    from formation_mpc.results.metrics import compute_metrics
+    from formation_mpc.scenarios import load_scenario
+    from formation_mpc.scenarios.building import build_team_controller
+    from formation_mpc.scenarios.simulation import simulate
+
+    path = tmp_path / "diamond.yaml"
+    path.write_text(
+        "name: diamond\nmodel: team\nduration: 30\n"
+        "robot: {d: 0.1, v_max: 0.8, w_max: pi/2}\n"
+        "leader: {path: sinusoid, x0: -5.0, amplitude: 1.0, wavenumber: 0.4, speed: 0.25}\n"
+        "pattern: {type: diamond, n: 3, spacing: 0.51, start_offset: [-1.01, -0.23]}\n"
+        "safety_radius: 0.3\nobstacles:\n"
+        "  - {center: [-1.95, -0.83], radius: 0.29}\n"
+        "  - {center: [0.54, -0.61], radius: 0.3}\n"
+        "mpc: {horizon: 2.0, step: 0.2, P: [0.5, 0.5], S: [1, 1], K: [0.8, 0.8]}\n"
+    )
+    sc = load_scenario(path)
+    res = simulate(sc, build_team_controller(sc))
+    metrics = compute_metrics(res)
+    assert metrics["chatter"]["f3"] == 0.0
