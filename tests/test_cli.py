@@ -213,7 +213,7 @@ def test_team_pattern_that_cannot_turn_is_warned(tmp_path, capsys):
     assert main(["validate", str(f)]) == 0
     err = capsys.readouterr().err
     assert "f10 would need v = " in err and "> v_max" in err  # the outer robot
-    assert "drive backwards" in err  # an inner one
+    assert "would need to circle the turn's centre" in err  # an inner one
     assert "at t = 0 s (over 0-20 s)" in err  # a steady turn: all along
 
 

@@ -200,15 +200,37 @@ def test_wide_line_on_a_tight_circle_warns() -> None:
         assert w.message.startswith(f"{w.robot} would need ")
         assert str(w) == w.message
     # the leader turns left (counter-clockwise): odd robots are on the inside
-    assert {"f8", "f10"} <= by_kind["v_max"]  # far out on the right
-    assert {"f5", "f7", "f9"} <= by_kind["backwards"]  # past the centre of the turn
+    assert by_kind["v_max"] == {"f8", "f10"}  # far out on the right
     outer = next(w for w in warnings if w.robot == "f10" and w.kind == "v_max")
     assert outer.value > ROBOT.v_max
     assert outer.message == f"f10 would need v = {outer.value:.3g} m/s > v_max = 0.8 m/s at t = 0 s"
-    inner = next(w for w in warnings if w.robot == "f9" and w.kind == "backwards")
-    assert inner.value < 0
-    assert "would need to drive backwards (its slot moves against f7's heading" in inner.message
-    assert not by_kind.keys() - {"v_max", "backwards"}
+    # f3 and f7 sit 1 cm and 2 mm from the turn's centre, nearer than d = 0.1 m: a hand point
+    # d ahead of its axle cannot circle there. In a closed loop of 40 s these two and the
+    # two over v_max are the robots that do not settle.
+    assert by_kind["turn_centre"] == {"f3", "f7"}
+    inner = next(w for w in warnings if w.robot == "f3")
+    assert inner.value == pytest.approx(0.0101, abs=1e-4)
+    assert "circle the turn's centre 0.0101 m away, nearer than its hand point's offset" in str(
+        inner
+    )
+    # f5 and f9, past the centre, move against their refs' heading all along: they hold
+    # their slots facing the other way, driving forwards, as the closed loop does.
+    assert not by_kind.keys() - {"v_max", "turn_centre"}
+
+
+def test_a_slot_that_moves_against_its_refs_heading_all_along_is_not_backwards() -> None:
+    # A chain a -> leader, b -> a, c -> b, each 0.5 m at 3 pi / 4, behind a 0.6 m circle:
+    # c's slot moves against b's heading all the time. The closed loop settles it in 5.4 s,
+    # facing about 108 degrees from b and driving forwards at 0.2 m/s.
+    graph = FormationGraph(
+        (
+            Link("a", (LEADER,), "l-psi", (0.5, 3 * PI / 4)),
+            Link("b", ("a",), "l-psi", (0.5, 3 * PI / 4)),
+            Link("c", ("b",), "l-psi", (0.5, 3 * PI / 4)),
+        )
+    )
+    leader = make_leader({"path": "circle", "center": [0, 0], "radius": 0.6, "rate": 0.6})
+    assert check_feasibility(graph, leader, ROBOT, 30.0) == []
 
 
 def test_steady_turn_speed_is_exact() -> None:

@@ -15,8 +15,10 @@ the formation held exactly and turning rigidly with the leader (speed ``v``, cur
 - The robot's centre moves along its heading (it cannot slide), on a circle about the centre
   of rotation: it sits ``d`` behind the hand point along the tangent of that circle. It
   drives forwards, or backwards where its slot moves against its ref's heading (the hand
-  point's velocity has a negative component along it); the robots that follow it use this
-  centre and heading.
+  point's velocity has a negative component along it) for part of the time: to follow a slot
+  that switches between the two it must reverse or turn round. A slot that moves against its
+  ref's heading all along is held facing the other way, driving forwards. The robots that
+  follow it use this centre and heading.
 - The speed it needs is the rigid motion's speed at its centre, ``|w| rho`` (``rho`` its
   distance from the centre of rotation; negative when backwards), exact for a steady turn.
 - The turn rate it needs: for an l-psi link, the rate that holds its slot exactly, given
@@ -88,10 +90,13 @@ class FeasibilityWarning:
         message: What it would need, e.g. ``"f9 would need v = 0.93 m/s > v_max = 0.8 m/s at
             t = 12.3 s"``.
         kind: ``"v_max"``, ``"v_min"``, ``"backwards"``, ``"w_max"``, ``"placement"`` (an l-l
-            slot whose circles miss or touch) or ``"near_line"`` (an l-l slot nearer the
-            line through its refs than the link keeps its follower from it).
+            slot whose circles miss or touch), ``"near_line"`` (an l-l slot nearer the
+            line through its refs than the link keeps its follower from it) or
+            ``"turn_centre"`` (a slot that turns about the centre of rotation nearer than
+            the hand point's offset ``d``, which no steady motion holds).
         value: The required value at that time (m/s or rad/s; for ``"placement"`` how far the
-            circles miss, m; for ``"near_line"`` the slot's distance from the line, m).
+            circles miss, m; for ``"near_line"`` the slot's distance from the line, m; for
+            ``"turn_centre"`` the slot's distance from the centre of rotation, m).
         spans: Every interval ``(start, end)`` (s, sample times) in which this robot breaks
             this limit, the first one starting at ``time``: where a run is to recover
             (:func:`warned_spans`).
@@ -402,6 +407,11 @@ def check_feasibility(
         ref_dir = sum(_unit(heading[r]) for r in lk.refs)
         along = np.einsum("ij,ij->i", flow, ref_dir)
         backwards = along < -_SLACK * np.hypot(flow[:, 0], flow[:, 1])
+        if backwards.all():
+            # A slot that moves against its ref's heading all along is held facing the
+            # other way, driving forwards (as the closed loop does: on a steady circle the
+            # inner robots of a wide line settle heading 145 degrees from the leader).
+            backwards[:] = False
         c_rel, th_rel = _centre(hand, kappa, backwards, d)
         centre[name], heading[name] = c_rel, th_rel
         skip = _near(backwards)
@@ -463,6 +473,25 @@ def check_feasibility(
                         _spans(under, t),
                     )
                 )
+        # A hand point d ahead of its axle cannot circle a point nearer than d: a slot that
+        # turns about the centre of rotation closer than that cannot be held in the turn.
+        with np.errstate(divide="ignore"):
+            icr_y = np.where(np.abs(kappa) > _STRAIGHT, 1.0 / kappa, np.inf)
+        radius = np.hypot(hand[:, 0], hand[:, 1] - icr_y)
+        inside = np.isfinite(icr_y) & (radius < d * (1 - 1e-6))
+        k = _first(inside)
+        if k is not None:
+            warnings.append(
+                FeasibilityWarning(
+                    float(t[k]),
+                    name,
+                    f"{name} would need to circle the turn's centre {radius[k]:.3g} m away, "
+                    f"nearer than its hand point's offset d = {d:g} m, at {_t(t[k])}",
+                    "turn_centre",
+                    float(radius[k]),
+                    _spans(inside, t),
+                )
+            )
         k = _first(backwards)
         if k is not None:
             whose = "the leader's" if lk.refs[0] == LEADER else f"{lk.refs[0]}'s"
