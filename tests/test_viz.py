@@ -533,7 +533,8 @@ def test_separation_panel_for_teams_only():
     assert len(sep) == 1
     bounds = _lines_by_gid(fig, "bound:")
     np.testing.assert_allclose(bounds["min_separation"][0], [0.3, 0.3])
-    np.testing.assert_allclose(bounds["min_clearance"][0], [0.0, 0.0])
+    # the obstacles' clearance: half the safety radius (a robot counts as a disc that size)
+    np.testing.assert_allclose(bounds["min_clearance"][0], [0.15, 0.15])
     assert any("safety radius 0.3 m" in t.get_text() for t in sep[0].get_legend().get_texts())
     assert len(_panel(viz.plot_result(team_result(4)), "(d)")) == 1
     assert not _lines_by_gid(viz.plot_result(team_result(4)), "bound:min_clearance")

@@ -155,6 +155,30 @@ def test_entering_an_obstacle_warns():
     assert w["distance"] < 0 and w["min_distance"] == pytest.approx(clear.min())
 
 
+def test_breaking_an_obstacles_clearance_warns_without_entering_it():
+    # A robot counts as a disc of half the safety radius: f3 (at y = 0.5) passes 0.08 m
+    # from the edge of a disc at (5, 0.5 + 0.38), inside the 0.15 m clearance the plans and
+    # the filter keep, but outside the obstacle itself. It used to pass unreported, while
+    # two robots 0.1 m apart did not.
+    result = team(obstacles=[[5.0, 0.88, 0.3]])
+    x = result.follower_poses[: len(result.commands), 2, 0]
+    clear = np.hypot(x - 5.0, 0.38) - 0.3
+    assert 0.07 < clear.min() < 0.15
+    result.diagnostics["min_clearance"] = list(clear)
+    (w,) = run_warnings(result)
+    assert w["kind"] == "obstacle" and w["robots"] == ["f3"] and w["obstacle"] == 0
+    assert w["clearance"] == pytest.approx(0.15)
+    assert w["min_distance"] == pytest.approx(clear.min())
+    assert w["message"].startswith("obstacle clearance 0.15 m broken at ")
+    assert "f3 " in w["message"] and "from obstacle 0's edge" in w["message"]
+    # At the clearance itself, nothing; without a safety radius only entering counts.
+    result.diagnostics["min_clearance"] = list(np.maximum(clear, 0.15))
+    assert kinds(result) == []
+    result.diagnostics["min_clearance"] = list(clear)
+    result.safety_radius = None
+    assert kinds(result) == []
+
+
 @pytest.mark.parametrize(("col", "value"), [(0, 0.8), (1, -math.pi / 2), (1, math.pi / 2)])
 def test_a_command_held_at_its_limit_warns(col, value):
     result = team()

@@ -2,7 +2,8 @@
 
 The record's ``min_separation`` (smallest distance between two robots' centres) is drawn
 against the safety radius (red), and, when the run has obstacles, ``min_clearance``
-(smallest distance from a centre to an obstacle's edge) against the edge (red, at 0). The
+(smallest distance from a centre to an obstacle's edge) against the clearance required (red,
+half the safety radius; the edge, at 0, without one). The
 smallest value of each is marked and written out. The paper's models (one or two followers,
 no avoidance) have no such panel.
 """
@@ -57,13 +58,22 @@ def draw_separation(axes: list[Axes], rows: list[str], result: SimResult) -> Non
             bound = None if radius is None else (float(radius), f"safety radius {fmt(radius)} m")
             _draw_row(ax, result, "min_separation", "closest two robots", "separation (m)", bound)
         else:
+            # A robot counts as a disc of half the safety radius: that is the clearance the
+            # plans and the filter keep (and a run is warned of), else the edge itself.
+            radius = result.safety_radius
+            need = (0.0, "obstacle edge")
+            if radius is not None:
+                need = (
+                    0.5 * float(radius),
+                    f"required {fmt(0.5 * float(radius))} m (half the safety radius)",
+                )
             _draw_row(
                 ax,
                 result,
                 "min_clearance",
                 "closest robot to an obstacle",
                 "obstacle clearance (m)",
-                (0.0, "obstacle edge"),
+                need,
             )
         ax.grid(True, alpha=0.3)
     for ax in axes[:-1]:

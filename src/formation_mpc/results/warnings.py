@@ -231,19 +231,30 @@ def _safety(result: SimResult) -> list[dict[str, Any]]:
 
 
 def _obstacle(result: SimResult) -> list[dict[str, Any]]:
+    """An obstacle entered, or its clearance broken.
+
+    A robot counts as a disc of half the safety radius (the plans and the safety filter keep
+    that clearance from an obstacle's edge), so a centre nearer an edge than that is the
+    obstacles' analogue of two robots within the safety radius. Without a safety radius, a
+    centre inside an obstacle.
+    """
     clear = _column(result, "min_clearance")
-    inside = np.nonzero(np.isfinite(clear) & (clear < 0))[0]
-    if not inside.size:
+    radius = result.safety_radius
+    required = 0.5 * float(radius) if radius is not None else 0.0
+    broken = np.nonzero(np.isfinite(clear) & (clear < required))[0]
+    if not broken.size:
         return []
-    first = int(inside[0])
+    inside = broken[clear[broken] < 0]
+    first = int(inside[0]) if inside.size else int(broken[0])
     entry: dict[str, Any] = {
         "kind": "obstacle",
         "time": _time(result, first),
         "distance": float(clear[first]),
-        "min_distance": float(np.min(clear[inside])),
-        "steps": len(inside),
+        "min_distance": float(np.min(clear[broken])),
+        "clearance": required,
+        "steps": len(broken),
     }
-    where = ""
+    robot = ""
     if result.obstacles and first < len(result.follower_poses):
         poses, names = _robot_poses(result, first)
         obst = np.asarray(result.obstacles, dtype=float).reshape(-1, 3)
@@ -251,10 +262,27 @@ def _obstacle(result: SimResult) -> list[dict[str, Any]]:
         f, o = np.unravel_index(int(np.argmin(gap)), gap.shape)
         entry["robots"] = [names[int(f)]]
         entry["obstacle"] = int(o)
-        where = f"{names[int(f)]} in obstacle {int(o)}, "
-    entry["message"] = (
-        f"obstacle entered at {entry['time']:.1f} s ({where}{-entry['min_distance']:.3f} m deep)"
-    )
+        robot = names[int(f)]
+    o_name = f"obstacle {entry['obstacle']}" if "obstacle" in entry else "an obstacle"
+    if inside.size:
+        where = f"{robot} in {o_name}, " if robot else ""
+        entry["message"] = (
+            f"obstacle entered at {entry['time']:.1f} s "
+            f"({where}{-entry['min_distance']:.3f} m deep)"
+        )
+    else:
+        where = (
+            f"{robot} {entry['distance']:.3f} m from {o_name}'s edge"
+            if robot
+            else (f"{entry['distance']:.3f} m from an edge")
+        )
+        closest = ""
+        if entry["min_distance"] < entry["distance"] - 5e-4:
+            closest = f"; closest {entry['min_distance']:.3f} m"
+        entry["message"] = (
+            f"obstacle clearance {required:.3g} m broken at {entry['time']:.1f} s "
+            f"({where}{closest})"
+        )
     return [entry]
 
 
