@@ -171,10 +171,17 @@ def plot_certificate(result: SimResult, path: str | Path | None = None) -> Figur
     series = certificate_series(result)
     summary = certificate_summary(result)
     if series is None or summary is None:
+        why = "only the MPC writes one"
+        if result.model == "team":
+            why = (
+                "it is written for the paper's models, one MPC behind its leader; in a team "
+                "each robot plans against its neighbours' plans, which change from step to "
+                "step, so the theorem's bound does not hold"
+            )
         raise ConfigurationError(
             "certificate",
             f"run {result.name!r} ({result.controller or 'unknown controller'}) holds no "
-            "stability certificate: only the MPC writes one",
+            f"stability certificate: {why}",
         )
     fig = Figure(figsize=(8.0, 6.4), layout="constrained")
     FigureCanvasAgg(fig)
