@@ -219,3 +219,48 @@ def test_a_robot_in_reach_without_a_plan_is_taken_to_stand_still():
     plans = team.published_plans()
     command, info = team.step_follower("a", 0.0, poses, track, {"a": plans["a"]})
     assert ROBOT.contains(command) and info.extra["safety"].closest == "b"
+
+
+def test_a_robot_stopped_beside_an_obstacle_turns_until_it_may_drive():
+    # Started 0.171 m from an obstacle's edge (the filter keeps 0.15 m plus its 0.02 m
+    # margin), the robot turned on the spot, then its plan asked to drive with the obstacle
+    # 68 degrees off its heading. Every such command came nearer the edge, the filter held
+    # v = 0 with the plan's small turn rate, and the robot stood there for the rest of the
+    # 30 s run, 8.3 m from its slot; the escape starts look only 60 degrees either side.
+    # Now the filter turns a robot stopped against its plan, at v = 0 (its centre does not
+    # move), until driving is safe, and it settles.
+    from formation_mpc.results.metrics import compute_metrics
+    from formation_mpc.scenarios import load_scenario_text
+    from formation_mpc.scenarios.building import build_team_controller
+    from formation_mpc.scenarios.simulation import simulate
+
+    sc = load_scenario_text(
+        "name: beside\nmodel: team\nduration: 30\n"
+        "robot: {d: 0.1, v_max: 0.8, w_max: pi/2}\n"
+        "leader: {path: line, start: [0, 0], heading: 0, speed: 0.25}\n"
+        "followers:\n  - {name: a, pose: [-1.36, 0.80, pi/2], leader: leader, l: 0.5, psi: pi}\n"
+        "safety_radius: 0.3\nobstacles:\n  - {center: [-0.9, 0.9], radius: 0.3}\n"
+        "mpc: {horizon: 2.0, step: 0.2, P: [0.5, 0.5], S: [1, 1], K: [0.8, 0.8]}\n"
+    )
+    res = simulate(sc, build_team_controller(sc))
+    metrics = compute_metrics(res)
+    assert metrics["followers"]["a"]["settling_time"] is not None
+    # never nearer the edge than the 0.15 m clearance after its start at 0.171 m
+    assert np.nanmin(res.diagnostics["min_clearance"]) >= 0.15
+    assert ROBOT.contains(res.commands)
+
+
+def test_the_turn_that_frees_a_stopped_robot_keeps_its_centre_still():
+    robot = RobotSpec()
+    filt = SafetyFilter(robot, 0.3, 0.2, obstacles=np.array([[1.0, 0.0, 0.3]]))
+    # 0.16 m from the edge, the obstacle 60 degrees to the right of its heading: driving
+    # on is refused
+    pose = np.array([1.0 - 0.46 * np.cos(0.0), 0.0, np.pi / 3])
+    sent, outcome = filt.filter(pose, [0.8, 0.0])
+    assert outcome is not None
+    assert sent[0] == 0.0  # stopped: the centre does not move
+    assert sent[1] > 0  # turned away from the obstacle, to the left
+    assert robot.contains(sent[None, :])
+    # a robot that may drive on is not turned
+    away = np.array([0.54, 0.0, np.pi])
+    assert filt.filter(away, [0.8, 0.0])[1] is None

@@ -213,7 +213,7 @@ class SafetyFilter:
             chosen = self._nearest_safe(p, u, cands, held, nb, obst, held=True)
             if chosen is None:
                 chosen = cands[int(np.argmax(held))]
-        chosen = self.robot.saturate(chosen)
+        chosen = self._free_turn(p, u, self.robot.saturate(chosen), nb, obst)
         final, which = self._slack(p, chosen[None, :], nb, obst)
         outcome = self._outcome(
             chosen, u, float(final[0]), int(which[0]), bool(final[0] < 0), nb, obst, names
@@ -274,6 +274,57 @@ class SafetyFilter:
         return finite & np.isfinite(u).all(axis=1) & (slack >= self.margin)
 
     # ------------------------------------------------------------------ internals
+    #: Steps of turning on the spot at ``w_max`` that :meth:`_free_turn` looks ahead.
+    FREE_TURN_STEPS = 4
+
+    def _free_turn(
+        self,
+        p: NDArray[np.float64],
+        u: NDArray[np.float64],
+        chosen: NDArray[np.float64],
+        nb: tuple[NDArray[np.float64], NDArray[np.intp]] | None,
+        obst: NDArray[np.intp] | None,
+    ) -> NDArray[np.float64]:
+        """For a robot stopped against its plan, the turn on the spot that frees its way.
+
+        Where the filter stops a robot (``v = 0``) that its MPC asks to drive, the turn
+        rate the MPC asked for is often one that keeps it facing what blocks it (its plan
+        does not see the filter), and it stays stopped step after step: beside an
+        obstacle it stood still for the rest of a 30 s run, 8.3 m from its slot. At
+        ``v = 0`` its centre does not move whatever its turn rate, so every turn rate is as
+        safe as the one chosen. This one picks the turn rate nearest the asked one after
+        which driving straight at the asked speed is safe (one step's turn), else the
+        direction of the fewest steps at ``w_max`` (up to :data:`FREE_TURN_STEPS`) after
+        which it is; else it keeps ``chosen``. Only a robot that an obstacle blocks: one
+        that another robot blocks keeps ``chosen`` (a head-on pair turned so came within
+        0.289 m of each other, each re-planning from a heading its published plan did not
+        foresee), as do robots whose ``v_min`` is above 0 (a turn on the spot moves nothing
+        only at ``v = 0``) and robots not stopped.
+        """
+        lo, hi = self.robot.lower, self.robot.upper
+        if lo[0] != 0.0 or chosen[0] > 0.0 or u[0] <= 0.0 or obst is None:
+            return chosen
+        _, which = self._slack(p, u[None, :], nb, obst)
+        if nb is not None and int(which[0]) < len(nb[1]):
+            return chosen  # blocked by a robot, whose next plan a turn here would upset
+        drive = np.array([[u[0], 0.0]])
+
+        def free_after(heading: float) -> bool:
+            q = np.array([p[0], p[1], heading])
+            slack, _ = self._slack(q, drive, nb, obst)
+            return bool(slack[0] >= self.margin)
+
+        rates = np.linspace(lo[1], hi[1], self.grid[1])
+        ok = [w for w in rates if free_after(p[2] + w * self.step)]
+        if ok:
+            w = min(ok, key=lambda r: abs(r - u[1]))
+            return np.array([0.0, float(w)])
+        for k in range(2, self.FREE_TURN_STEPS + 1):
+            for w in sorted((hi[1], lo[1]), key=lambda r: abs(r - u[1])):
+                if free_after(p[2] + w * self.step * k):
+                    return np.array([0.0, float(w)])
+        return chosen
+
     def _nearest_safe(
         self,
         p: NDArray[np.float64],
