@@ -302,7 +302,11 @@ def leader_speed_problem(section: LeaderSection, duration: float, horizon: float
     if speed <= MIN_LEADER_SPEED:
         hint = ""
         if isinstance(section, CsvLeader):
-            hint = f"; the recording {section.file} stands still near t = {when:.4g} s"
+            hint = (
+                f"; the spline through the recording {section.file} slows to that near "
+                f"t = {when:.4g} s: the recording stands still there, or its speed changes "
+                "faster than its samples resolve (the spline overshoots between them)"
+            )
         return (
             f"leader speed drops to {speed:.3g} m/s at t = {when:.4g} s; the paper's terminal "
             f"region assumes v_i > 0 (lower bounded); allowed: speed > {MIN_LEADER_SPEED:g} m/s "
