@@ -395,3 +395,26 @@ def test_the_time_left_is_paced_from_the_first_step_on(monkeypatch):
     # ... the pace is 1 s a step from it on: 9 steps left after the second.
     assert pace.left(2, 11) == ", about 9 s left"
     assert pace.left(3, 11) == ", about 8 s left"
+
+
+def test_avoidance_settings_without_effect_are_noted(tmp_path, capsys):
+    # avoidance_order orders how robots keep clear of each other, avoidance_weight weighs
+    # the soft terms: without a safety radius (and, for the weight, obstacles) neither does
+    # anything, which used to pass in silence.
+    f = tmp_path / "unused.yaml"
+    f.write_text(
+        "name: unused\nmodel: team\nduration: 10\n"
+        "robot: {d: 0.1, v_max: 0.8, w_max: pi/2}\n"
+        "leader: {path: line, start: [0, 0], heading: 0, speed: 0.25}\n"
+        "pattern: {type: column, n: 3, spacing: 0.5}\n"
+        "avoidance_order: mutual\navoidance_weight: 50\n"
+        "mpc: {horizon: 2.0, step: 0.2, P: [0.5, 0.5], S: [1, 1], K: [0.8, 0.8]}\n"
+    )
+    assert main(["validate", str(f)]) == 0
+    err = capsys.readouterr().err
+    assert "avoidance_order: 'mutual' has no effect without safety_radius" in err
+    assert "avoidance_weight: 50 has no effect without safety_radius or obstacles" in err
+    # with a safety radius both act: no note
+    f.write_text(f.read_text() + "safety_radius: 0.3\n")
+    assert main(["validate", str(f)]) == 0
+    assert "no effect" not in capsys.readouterr().err

@@ -57,7 +57,13 @@ from formation_mpc.plots.animate import animate_result
 from formation_mpc.plots.certificate import plot_certificate
 from formation_mpc.plots.figure import plot_result
 from formation_mpc.results.files import load_result, os_problem
-from formation_mpc.scenarios import Scenario, list_scenarios, load_scenario
+from formation_mpc.scenarios import (
+    DEFAULT_AVOIDANCE_ORDER,
+    DEFAULT_AVOIDANCE_WEIGHT,
+    Scenario,
+    list_scenarios,
+    load_scenario,
+)
 
 __all__ = ["main"]
 
@@ -77,10 +83,29 @@ def _warn_feasibility(sc: Scenario, source: str) -> int:
     _note_recording_end(sc, source)
     if not sc.is_team:
         return 0
+    _note_unused_avoidance(sc, source)
     warnings = sc.feasibility_warnings()
     for w in warnings:
         print(f"warning: {source}: {w.message}{_spans_note(w.spans)}", file=sys.stderr)
     return len(warnings)
+
+
+def _note_unused_avoidance(sc: Scenario, source: str) -> None:
+    """Avoidance settings a team gives that its other settings leave without effect."""
+    radius, obstacles = sc.safety_radius, len(sc.obstacles_array())
+    if radius is None and sc.avoidance_order not in (None, DEFAULT_AVOIDANCE_ORDER):
+        print(
+            f"note: {source}: avoidance_order: {sc.avoidance_order!r} has no effect without "
+            "safety_radius (it says which robots keep clear of each other)",
+            file=sys.stderr,
+        )
+    weight = sc.avoidance_weight
+    if radius is None and not obstacles and weight not in (None, DEFAULT_AVOIDANCE_WEIGHT):
+        print(
+            f"note: {source}: avoidance_weight: {weight:g} has no effect without "
+            "safety_radius or obstacles (nothing to avoid)",
+            file=sys.stderr,
+        )
 
 
 def _note_recording_end(sc: Scenario, source: str) -> None:
