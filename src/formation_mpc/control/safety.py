@@ -200,7 +200,7 @@ class SafetyFilter:
         obst = self._relevant_obstacles(p)
         if nb is None and obst is None:
             return u, None
-        slack, _ = self._slack(p, u[None, :], nb, obst)
+        slack, which = self._slack(p, u[None, :], nb, obst)
         if slack[0] >= self.margin:
             return u, None
         cands = self._candidates(u)
@@ -213,7 +213,7 @@ class SafetyFilter:
             chosen = self._nearest_safe(p, u, cands, held, nb, obst, held=True)
             if chosen is None:
                 chosen = cands[int(np.argmax(held))]
-        chosen = self._free_turn(p, u, self.robot.saturate(chosen), nb, obst)
+        chosen = self._free_turn(p, u, self.robot.saturate(chosen), nb, obst, int(which[0]))
         final, which = self._slack(p, chosen[None, :], nb, obst)
         outcome = self._outcome(
             chosen, u, float(final[0]), int(which[0]), bool(final[0] < 0), nb, obst, names
@@ -284,8 +284,11 @@ class SafetyFilter:
         chosen: NDArray[np.float64],
         nb: tuple[NDArray[np.float64], NDArray[np.intp]] | None,
         obst: NDArray[np.intp] | None,
+        blocker: int,
     ) -> NDArray[np.float64]:
         """For a robot stopped against its plan, the turn on the spot that frees its way.
+
+        ``blocker`` is what the asked command comes too near, as :meth:`_slack` indexes it.
 
         Where the filter stops a robot (``v = 0``) that its MPC asks to drive, the turn
         rate the MPC asked for is often one that keeps it facing what blocks it (its plan
@@ -304,8 +307,7 @@ class SafetyFilter:
         lo, hi = self.robot.lower, self.robot.upper
         if lo[0] != 0.0 or chosen[0] > 0.0 or u[0] <= 0.0 or obst is None:
             return chosen
-        _, which = self._slack(p, u[None, :], nb, obst)
-        if nb is not None and int(which[0]) < len(nb[1]):
+        if nb is not None and blocker < len(nb[1]):
             return chosen  # blocked by a robot, whose next plan a turn here would upset
         drive = np.array([[u[0], 0.0]])
 
