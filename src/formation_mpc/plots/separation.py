@@ -58,15 +58,12 @@ def draw_separation(axes: list[Axes], rows: list[str], result: SimResult) -> Non
             bound = None if radius is None else (float(radius), f"safety radius {fmt(radius)} m")
             _draw_row(ax, result, "min_separation", "closest two robots", "separation (m)", bound)
         else:
-            # A robot counts as a disc of half the safety radius: that is the clearance the
-            # plans and the filter keep (and a run is warned of), else the edge itself.
-            radius = result.safety_radius
+            # The clearance the plans and the filter keep (and a run is warned of), else the
+            # edge itself.
             need = (0.0, "obstacle edge")
-            if radius is not None:
-                need = (
-                    0.5 * float(radius),
-                    f"required {fmt(0.5 * float(radius))} m (half the safety radius)",
-                )
+            if result.safety_radius is not None:
+                clearance = result.obstacle_clearance
+                need = (clearance, f"required {fmt(clearance)} m (half the safety radius)")
             _draw_row(
                 ax,
                 result,

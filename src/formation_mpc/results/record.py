@@ -95,6 +95,15 @@ class SimResult:
     warned_spans: list[list[float]] = field(default_factory=list)
 
     @property
+    def obstacle_clearance(self) -> float:
+        """Distance (m) a centre must keep from an obstacle's edge: half the safety radius.
+
+        A robot counts as a disc of that radius (the plans and the safety filter keep it);
+        0, the edge itself, without a safety radius.
+        """
+        return 0.5 * float(self.safety_radius) if self.safety_radius is not None else 0.0
+
+    @property
     def errors(self) -> NDArray[np.float64]:
         """Formation errors ``desired - actual``, ``(K + 1, nz)``."""
         return self.desired[None, :] - self.states

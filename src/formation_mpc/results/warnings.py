@@ -239,8 +239,7 @@ def _obstacle(result: SimResult) -> list[dict[str, Any]]:
     centre inside an obstacle.
     """
     clear = _column(result, "min_clearance")
-    radius = result.safety_radius
-    required = 0.5 * float(radius) if radius is not None else 0.0
+    required = result.obstacle_clearance
     broken = np.nonzero(np.isfinite(clear) & (clear < required))[0]
     if not broken.size:
         return []
@@ -271,17 +270,13 @@ def _obstacle(result: SimResult) -> list[dict[str, Any]]:
             f"({where}{-entry['min_distance']:.3f} m deep)"
         )
     else:
-        where = (
-            f"{robot} {entry['distance']:.3f} m from {o_name}'s edge"
-            if robot
-            else (f"{entry['distance']:.3f} m from an edge")
-        )
+        who, edge = (f"{robot} ", f"{o_name}'s edge") if robot else ("", "an edge")
         closest = ""
         if entry["min_distance"] < entry["distance"] - 5e-4:
             closest = f"; closest {entry['min_distance']:.3f} m"
         entry["message"] = (
             f"obstacle clearance {required:.3g} m broken at {entry['time']:.1f} s "
-            f"({where}{closest})"
+            f"({who}{entry['distance']:.3f} m from {edge}{closest})"
         )
     return [entry]
 
