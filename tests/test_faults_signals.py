@@ -197,7 +197,13 @@ def test_sigkill_while_writing_leaves_a_temporary_the_next_run_removes(short, tm
     ]
 
 
-def test_two_runs_into_one_folder(short, tmp_path):
+def test_two_runs_into_one_folder(tmp_path):
+    # 100 steps of 0.05 s: the first run holds the folder for about 5 s after the marker,
+    # time enough for a second interpreter to start and reach the lock (with the 20 steps
+    # of ``short`` the first run sometimes ended first on a busy machine).
+    first_file = tmp_path / "first.yaml"
+    first_file.write_text(FIG2.read_text().replace("duration: 40.0", "duration: 20.0"))
+    short = first_file
     out = tmp_path / "r"
     marker = tmp_path / "reached"
     first = _start("loop", marker, "run", str(short), "--out", str(out), "--quiet")

@@ -422,8 +422,6 @@ class MPCProblem:
         shooting: The structured form's QP (:class:`~formation_mpc.mpc.shooting.ShootingQP`),
             ``None`` in the dense form.
         shooting_data_fn: Its ``data_fn``, compiled with the problem's functions.
-        linesearch_fn: ``(u, du, p, rho) -> (phi, J, viol)`` for the trial points
-            ``clip(u + alpha du)``, ``alpha`` in :attr:`alphas`.
         compile_info: Whether (and how fast) the functions were compiled to C.
     """
 
@@ -475,7 +473,6 @@ class MPCProblem:
         else:
             self.shooting = ShootingQP(self)
             self.shooting_data_fn = self.shooting.data_fn
-        self._build_linesearch()
         self.compile_info = CompileInfo(False, False, 0.0, "", "compilation not requested")
         if compile:
             self._compile()
@@ -991,26 +988,6 @@ class MPCProblem:
             "fmpc_qp", [u, p, reg, rho], [ca.densify(H), g, ca.densify(A), -h, ca.sumsqr(r), h]
         )
 
-    def _build_linesearch(self) -> None:
-        """``linesearch_fn``: the merit of every trial step of the line search in one call."""
-        n, nh = self.n_u, self.n_h
-        hs = ca.SX.sym("h", nh)
-        viol_fn = ca.Function("viol", [hs], [ca.sum1(ca.fmax(hs, 0))] if nh else [ca.SX(0)])
-        um = ca.MX.sym("u", n)
-        dum = ca.MX.sym("du", n)
-        pm = ca.MX.sym("p", self.n_p)
-        rhom = ca.MX.sym("rho")
-        alphas = ca.DM(self.alphas).T
-        trials = ca.fmin(
-            ca.fmax(ca.repmat(um, 1, len(self.alphas)) + dum @ alphas, self.lbu), self.ubu
-        )
-        merit_map = self.merit_parts_fn.map(len(self.alphas))
-        Jv, hv = merit_map(trials, ca.repmat(pm, 1, len(self.alphas)))
-        viol = viol_fn.map(len(self.alphas))(hv) if nh else ca.MX.zeros(1, len(self.alphas))
-        self.linesearch_fn = ca.Function(
-            "fmpc_linesearch", [um, dum, pm, rhom], [Jv + rhom * viol, Jv, viol]
-        )
-
     def _compile(self) -> None:
         """Compile the functions a step calls (one library; two for the structured form)."""
         tag = f"fmpc_{self.model.name.replace('-', '')}"
@@ -1022,7 +999,6 @@ class MPCProblem:
                     (
                         "start_fn",
                         "qp_fn",
-                        "linesearch_fn",
                         "merit_parts_fn",
                         "predict_fn",
                         "finish_fn",
@@ -1035,7 +1011,7 @@ class MPCProblem:
             # expressions grow linearly with N: each library is then compiled (or left to
             # the virtual machine) on its own size.
             groups = [
-                (f"{tag}_ms_qp", ("shooting_data_fn", "linesearch_fn", "merit_parts_fn")),
+                (f"{tag}_ms_qp", ("shooting_data_fn", "merit_parts_fn")),
                 (f"{tag}_ms_step", ("start_fn", "predict_fn", "finish_fn", "rollout_fn")),
             ]
         infos = []

@@ -138,8 +138,8 @@ class GaussNewtonSQP:
             wrong step there while reporting success).
 
     Each iteration is one CasADi function (QP data, QP, line search and update) evaluated on
-    NumPy buffers. The line search tries the full step first and evaluates the step lengths
-    ``problem.alphas`` in one batch only when it fails.
+    NumPy buffers. The line search tries the step lengths ``problem.alphas`` longest first
+    (the full step first), each only when the one before failed.
     """
 
     name = "sqp"
@@ -228,26 +228,10 @@ class GaussNewtonSQP:
         # Armijo test on the l1 merit; its directional derivative along the step is
         # g'du - rho * violation (Nocedal & Wright, eq. 18.29).
         slope = ca.fmin(g_du - self.penalty * viol, 0)
-        # The full step is tried alone first; only when it fails the Armijo test are all the
-        # step lengths evaluated (one batched call, in a branch that is otherwise skipped).
-        J_full, h_full = prob.merit_parts_fn(ca.fmin(ca.fmax(u + du, prob.lbu), prob.ubu), p)
-        v_full = ca.sum1(ca.fmax(h_full, 0)) if nh else ca.MX(0)
-        full_ok = J_full + self.penalty * v_full <= phi + 1e-4 * slope
-        args_ls = [u, du, p, phi, slope, J, viol, J_full, v_full]
-        syms = [ca.MX.sym(f"a{i}", a.sparsity()) for i, a in enumerate(args_ls)]
-        accept = ca.Function("fmpc_ls_full", syms, [1.0, syms[7], syms[8]])
-        su, sdu, sp, sphi, sslope, sJ, sv = syms[:7]
-        phis, Js, viols = prob.linesearch_fn(su, sdu, sp, self.penalty)
-        alpha, J_new, v_new = ca.MX(0), sJ, sv
-        for k in reversed(range(len(prob.alphas))):
-            a_k = prob.alphas[k]
-            ok = phis[k] <= sphi + 1e-4 * a_k * sslope
-            alpha = ca.if_else(ok, a_k, alpha)
-            J_new = ca.if_else(ok, Js[k], J_new)
-            v_new = ca.if_else(ok, viols[k], v_new)
-        backtrack = ca.Function("fmpc_ls_backtrack", syms, [alpha, J_new, v_new])
-        line_search = ca.Function.if_else("fmpc_ls", accept, backtrack)
-        alpha, J_new, v_new = line_search(full_ok, *args_ls)
+        # Backtracking: the step lengths are tried longest first, each only when the one
+        # before failed the Armijo test (a chain of conditionals; about half the
+        # iterations of a team's transient backtrack, mostly one or two halvings).
+        alpha, J_new, v_new = self._line_search(0, [u, du, p, phi, slope, J, viol])
         u_new = ca.fmin(ca.fmax(u + alpha * du, prob.lbu), prob.ubu)
         return ca.Function(
             f"fmpc_sqp_iteration_{qp.name()}",
@@ -256,6 +240,28 @@ class GaussNewtonSQP:
             ["u", "p"],
             ["u_next", "alpha", "step_inf", "J", "viol"],
         )
+
+    def _line_search(self, k: int, args: list[ca.MX]) -> list[ca.MX]:
+        """``(alpha, J, viol)`` of the first of ``problem.alphas[k:]`` that passes the test.
+
+        ``args`` are ``[u, du, p, phi, slope, J, viol]`` (the iterate, the step, the
+        parameters, the merit, its slope along the step and the merit's parts at ``u``).
+        The trial point of ``alpha`` is ``clip(u + alpha du)``, accepted on the Armijo test
+        of the l1 merit; when none passes, ``(0, J, viol)``: the iterate stays.
+        """
+        prob = self.problem
+        u, du, p, phi, slope, J, viol = args
+        if k == len(prob.alphas):
+            return [ca.MX(0), J, viol]
+        a_k = prob.alphas[k]
+        J_k, h_k = prob.merit_parts_fn(ca.fmin(ca.fmax(u + a_k * du, prob.lbu), prob.ubu), p)
+        v_k = ca.sum1(ca.fmax(h_k, 0)) if self._nh else ca.MX(0)
+        ok = J_k + self.penalty * v_k <= phi + 1e-4 * a_k * slope
+        ins = [*args, J_k, v_k]
+        syms = [ca.MX.sym(f"a{i}", a.sparsity()) for i, a in enumerate(ins)]
+        accept = ca.Function(f"fmpc_ls_accept{k}", syms, [a_k, syms[7], syms[8]])
+        shorter = ca.Function(f"fmpc_ls_after{k}", syms, self._line_search(k + 1, syms[:7]))
+        return list(ca.Function.if_else(f"fmpc_ls{k}", accept, shorter)(ok, *ins))
 
     def _iterate(self, u: NDArray[np.float64], p: NDArray[np.float64]) -> list[NDArray[np.float64]]:
         """One iteration with the main QP solver, retried with the backup on failure."""
