@@ -321,3 +321,47 @@ def test_a_failed_fused_step_leaves_no_trace(error):
         u_ref, info_ref = ref.step(0.2 * k, poses, leader)
         np.testing.assert_array_equal(u, u_ref)
         assert info.status == info_ref.status and info.fallback == ""
+
+
+def test_line_search_takes_the_longest_step_that_passes_the_armijo_test():
+    """The iteration's step length, against the test computed here from the same numbers.
+
+    From the zero guess of figs. 2, 5 and 7 the SQP iterates; at each iteration the QP's
+    step is recomputed (``qp_fn`` and the QP solver), the l1 merit at every trial length
+    evaluated with ``merit_parts_fn``, and the longest length passing the Armijo test (0
+    when none does) must be the one the compiled iteration took, exactly. Some iterations
+    must backtrack, or the check would not reach the chain of shorter steps.
+    """
+    taken = []
+    for name in ("paper-fig2", "paper-fig5", "paper-fig7"):
+        _, ctrl, p = problem_at_start(name)
+        prob, s = ctrl.problem, ctrl.solver
+        assert isinstance(s, GaussNewtonSQP) and prob.qp_fn is not None
+        n, nh = prob.n_u, prob.n_h
+        lbu, ubu = np.asarray(prob.lbu).ravel(), np.asarray(prob.ubu).ravel()
+        qp = s._make_qp(s.qp_solver)
+        u = np.zeros(n)
+        for _ in range(10):
+            H, g, A, ubA, J, h = (np.asarray(x) for x in prob.qp_fn(u, p, s.reg, s.penalty))
+            lbx = np.concatenate([lbu - u, np.zeros(nh)])
+            ubx = np.concatenate([ubu - u, np.full(nh, np.inf)])
+            sol = qp(h=H, g=g, a=A, lba=-np.inf, uba=ubA, lbx=lbx, ubx=ubx)["x"]
+            du = np.asarray(sol).ravel()[:n]
+            viol = float(np.sum(np.maximum(h, 0)))
+            phi = float(J.item()) + s.penalty * viol
+            slope = min(float(g.ravel()[:n] @ du) - s.penalty * viol, 0.0)
+            expected = 0.0
+            for a in prob.alphas:
+                trial = np.clip(u + a * du, lbu, ubu)
+                Ja, ha = (np.asarray(x) for x in prob.merit_parts_fn(trial, p))
+                merit = float(Ja.item()) + s.penalty * float(np.sum(np.maximum(ha, 0)))
+                if merit <= phi + 1e-4 * a * slope:
+                    expected = a
+                    break
+            u_next, alpha = (np.asarray(x).ravel() for x in s._iterate(u, p)[:2])
+            assert alpha[0] == expected, (name, len(taken))
+            taken.append(expected)
+            if expected == 0.0:
+                break
+            u = u_next
+    assert any(0.0 < a < 1.0 for a in taken), taken  # the chain was reached
