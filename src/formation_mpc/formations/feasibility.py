@@ -135,6 +135,22 @@ def _first(mask: NDArray[np.bool_]) -> int | None:
     return int(hits[0]) if hits.size else None
 
 
+def _warning(
+    robot: str,
+    t: NDArray[np.float64],
+    mask: NDArray[np.bool_],
+    k: int,
+    values: NDArray[np.float64],
+    kind: str,
+    message: str,
+) -> FeasibilityWarning:
+    """The warning of ``robot`` first breaking a limit at sample ``k`` of ``mask``.
+
+    Its value is ``values[k]``, its spans every run of ``mask``.
+    """
+    return FeasibilityWarning(float(t[k]), robot, message, kind, float(values[k]), _spans(mask, t))
+
+
 def _spans(mask: NDArray[np.bool_], t: NDArray[np.float64]) -> tuple[tuple[float, float], ...]:
     """The runs of ``mask``, each as the sample times of its first and last sample."""
     edges = np.diff(np.concatenate([[0], mask.astype(np.int8), [0]]))
@@ -188,14 +204,8 @@ def _hand(
     )
 
     def problem(t: NDArray[np.float64]) -> FeasibilityWarning:
-        return FeasibilityWarning(
-            float(t[bad]),
-            lk.follower,
-            f"{lk.follower} cannot hold its l-l link: {what} at {_t(t[bad])}",
-            "placement",
-            miss,
-            _spans(bad_mask, t),
-        )
+        message = f"{lk.follower} cannot hold its l-l link: {what} at {_t(t[bad])}"
+        return _warning(lk.follower, t, bad_mask, bad, gap, "placement", message)
 
     return hand, problem
 
@@ -219,17 +229,13 @@ def _near_line(
     ra, rb = lk.refs
 
     def problem(t: NDArray[np.float64]) -> FeasibilityWarning:
-        return FeasibilityWarning(
-            float(t[near]),
-            lk.follower,
+        message = (
             f"{lk.follower}'s slot sits {off[near]:.3g} m from the line through {ra}'s and "
             f"{rb}'s centres at {_t(t[near])}; its l-l link keeps it {margin:g} m off that "
             "line (on its side) where its slots are about to merge, so it holds about that "
-            "much off it there",
-            "near_line",
-            float(off[near]),
-            _spans(near_mask, t),
+            "much off it there"
         )
+        return _warning(lk.follower, t, near_mask, near, off, "near_line", message)
 
     return problem
 
@@ -448,31 +454,15 @@ def check_feasibility(
         k = _first(over)
         if k is not None:
             need, limit = _beyond(float(speed[k]), robot.v_max)
-            warnings.append(
-                FeasibilityWarning(
-                    float(t[k]),
-                    name,
-                    f"{name} would need v = {need} m/s > v_max = {limit} m/s at {_t(t[k])}",
-                    "v_max",
-                    float(speed[k]),
-                    _spans(over, t),
-                )
-            )
+            message = f"{name} would need v = {need} m/s > v_max = {limit} m/s at {_t(t[k])}"
+            warnings.append(_warning(name, t, over, k, speed, "v_max", message))
         if robot.v_min > 0:
             under = ~backwards & (v < robot.v_min * (1 - _SLACK))
             k = _first(under)
             if k is not None:
                 need, limit = _beyond(float(v[k]), robot.v_min)
-                warnings.append(
-                    FeasibilityWarning(
-                        float(t[k]),
-                        name,
-                        f"{name} would need v = {need} m/s < v_min = {limit} m/s at {_t(t[k])}",
-                        "v_min",
-                        float(v[k]),
-                        _spans(under, t),
-                    )
-                )
+                message = f"{name} would need v = {need} m/s < v_min = {limit} m/s at {_t(t[k])}"
+                warnings.append(_warning(name, t, under, k, v, "v_min", message))
         # A hand point d ahead of its axle cannot circle a point nearer than d: a slot that
         # turns about the centre of rotation closer than that cannot be held in the turn.
         with np.errstate(divide="ignore"):
@@ -481,45 +471,25 @@ def check_feasibility(
         inside = np.isfinite(icr_y) & (radius < d * (1 - 1e-6))
         k = _first(inside)
         if k is not None:
-            warnings.append(
-                FeasibilityWarning(
-                    float(t[k]),
-                    name,
-                    f"{name} would need to circle the turn's centre {radius[k]:.3g} m away, "
-                    f"nearer than its hand point's offset d = {d:g} m, at {_t(t[k])}",
-                    "turn_centre",
-                    float(radius[k]),
-                    _spans(inside, t),
-                )
+            message = (
+                f"{name} would need to circle the turn's centre {radius[k]:.3g} m away, "
+                f"nearer than its hand point's offset d = {d:g} m, at {_t(t[k])}"
             )
+            warnings.append(_warning(name, t, inside, k, radius, "turn_centre", message))
         k = _first(backwards)
         if k is not None:
             whose = "the leader's" if lk.refs[0] == LEADER else f"{lk.refs[0]}'s"
             if len(lk.refs) == 2:
                 whose = f"{lk.refs[0]}'s and {lk.refs[1]}'s"
-            warnings.append(
-                FeasibilityWarning(
-                    float(t[k]),
-                    name,
-                    f"{name} would need to drive backwards (its slot moves against {whose} "
-                    f"heading; v = {v[k]:.3g} m/s) at {_t(t[k])}",
-                    "backwards",
-                    float(v[k]),
-                    _spans(backwards, t),
-                )
+            message = (
+                f"{name} would need to drive backwards (its slot moves against {whose} "
+                f"heading; v = {v[k]:.3g} m/s) at {_t(t[k])}"
             )
+            warnings.append(_warning(name, t, backwards, k, v, "backwards", message))
         fast = np.abs(w) > robot.w_max * (1 + _SLACK)
         k = _first(fast)
         if k is not None:
             need, limit = _beyond(abs(float(w[k])), robot.w_max)
-            warnings.append(
-                FeasibilityWarning(
-                    float(t[k]),
-                    name,
-                    f"{name} would need |w| = {need} rad/s > w_max = {limit} rad/s at {_t(t[k])}",
-                    "w_max",
-                    float(w[k]),
-                    _spans(fast, t),
-                )
-            )
+            message = f"{name} would need |w| = {need} rad/s > w_max = {limit} rad/s at {_t(t[k])}"
+            warnings.append(_warning(name, t, fast, k, w, "w_max", message))
     return [w for name in graph.names for w in sorted(found[name], key=lambda w: w.time)]
