@@ -253,5 +253,7 @@ def test_no_traceback_for_an_unexpected_error(short, tmp_path, monkeypatch, caps
     assert _run(short, tmp_path / "r") == 1
     line = _one_error(capsys)
     assert "internal error" in line and "--debug" in line
-    with pytest.raises(KeyError):
-        main(["--debug", "run", str(short), "--out", str(tmp_path / "r"), "--quiet"])
+    # --debug shows where it came from, with the same exit status
+    assert main(["--debug", "run", str(short), "--out", str(tmp_path / "r2"), "--quiet"]) == 1
+    err = capsys.readouterr().err
+    assert "Traceback (most recent call last)" in err and "KeyError: 'boom'" in err

@@ -43,11 +43,15 @@ def test_validate_refuses_bad_file(path: Path, capsys: pytest.CaptureFixture[str
 
 
 @pytest.mark.parametrize("path", BAD_FILES, ids=[p.stem for p in BAD_FILES])
-def test_validate_with_debug_raises(path: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    with pytest.raises(Exception) as info:
-        main(["--debug", "validate", str(path)])
-    assert _expected_field(path) in str(info.value)
-    capsys.readouterr()
+def test_validate_with_debug_shows_the_traceback_and_keeps_the_status(
+    path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    # --debug adds the traceback; a refused file still exits 2, as without it
+    assert main(["--debug", "validate", str(path)]) == 2
+    err = capsys.readouterr().err
+    assert "Traceback (most recent call last)" in err
+    errors = [line for line in err.splitlines() if line.startswith("error: ")]
+    assert any(_expected_field(path) in line for line in errors), err
 
 
 @pytest.mark.parametrize("name", registered_names())

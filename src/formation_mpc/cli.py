@@ -29,6 +29,7 @@ import math
 import os
 import sys
 import time
+import traceback
 import warnings
 from collections.abc import Sequence
 from pathlib import Path
@@ -362,7 +363,7 @@ def build_parser() -> argparse.ArgumentParser:
         ),
     )
     p.add_argument(
-        "--debug", action="store_true", help="show tracebacks on errors, and the debug log"
+        "--debug", action="store_true", help="show tracebacks on errors (the exit status stays the same), and the debug log"
     )
     p.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
     common = argparse.ArgumentParser(add_help=False)
@@ -370,7 +371,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--debug",
         action="store_true",
         default=argparse.SUPPRESS,
-        help="show tracebacks on errors, and the debug log",
+        help="show tracebacks on errors (the exit status stays the same), and the debug log",
     )
     sub = p.add_subparsers(dest="command", required=True)
 
@@ -540,27 +541,30 @@ def _dispatch(args: argparse.Namespace) -> int:
         print(f"interrupted: {detail}" if detail else "interrupted", file=sys.stderr)
         return EXIT_INTERRUPTED
     except (ScenarioError, ConfigurationError, FileNotFoundError, ValueError, TypeError) as exc:
-        if args.debug:
-            raise
+        _traceback_if(args.debug)
         for line in _error_lines(exc):
             print(line, file=sys.stderr)
         return EXIT_USAGE
     except (FormationMPCError, OSError, RuntimeError, MemoryError, RecursionError) as exc:
-        if args.debug:
-            raise
+        _traceback_if(args.debug)
         code = EXIT_USAGE if _is_refusal(exc) else EXIT_FAILED
         for line in _error_lines(exc):
             print(line, file=sys.stderr)
         return code
     except Exception as exc:
-        if args.debug:
-            raise
+        _traceback_if(args.debug)
         print(
             f"error: internal error ({type(exc).__name__}: {_short(str(exc))}); "
             "rerun with --debug for the traceback",
             file=sys.stderr,
         )
         return EXIT_FAILED
+
+
+def _traceback_if(debug: bool) -> None:
+    """With ``--debug``, the traceback of the error being handled (its exit status stays)."""
+    if debug:
+        traceback.print_exc(file=sys.stderr)
 
 
 def _short(text: str, limit: int = 200) -> str:
