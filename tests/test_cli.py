@@ -194,6 +194,35 @@ def test_a_recording_shorter_than_the_run_is_noted(tmp_path, capsys, samples, no
     assert ("drives straight on at its last velocity" in err) is noted
 
 
+@pytest.mark.parametrize(("first", "noted"), [(5.0, True), (0.0, False)])
+def test_a_recording_that_starts_after_zero_is_noted(tmp_path, capsys, first, noted):
+    # 80 samples 0.5 s apart from `first`: the run starts at 0 s, before a recording at 5 s
+    t = first + np.arange(80) * 0.5
+    rows = "\n".join(f"{a},{0.2 * a},{0.1 * np.sin(a)}" for a in t)
+    # with a byte-order mark, as spreadsheets save it: not part of the header's "t"
+    (tmp_path / "rec.csv").write_bytes(("\ufefft,x,y\n" + rows + "\n").encode("utf-8"))
+    doc = yaml.safe_load((ROOT / "src/formation_mpc/scenarios/data/paper-fig2.yaml").read_text())
+    doc.update(duration=10.0, leader={"path": "csv", "file": "rec.csv"})
+    doc["followers"][0]["pose"] = [-1.0, 0.0, 0.0]
+    path = tmp_path / "rec.yaml"
+    path.write_text(yaml.safe_dump(doc))
+    assert main(["validate", str(path)]) == 0
+    err = capsys.readouterr().err
+    assert ("leader: the recording starts at 5 s and the run at 0 s" in err) is noted, err
+    assert ("drives straight at its first velocity" in err) is noted
+
+
+def test_a_folder_named_as_the_recording_is_refused_as_a_folder(tmp_path, capsys):
+    (tmp_path / "rec.csv").mkdir()
+    doc = yaml.safe_load((ROOT / "src/formation_mpc/scenarios/data/paper-fig2.yaml").read_text())
+    doc["leader"] = {"path": "csv", "file": "rec.csv"}
+    path = tmp_path / "rec.yaml"
+    path.write_text(yaml.safe_dump(doc))
+    assert main(["validate", str(path)]) == 2
+    err = capsys.readouterr().err
+    assert f"leader.file: {tmp_path / 'rec.csv'} is a folder, expected a CSV file" in err, err
+
+
 def test_robustness_refuses_a_negative_seed_naming_the_option(capsys):
     with pytest.raises(SystemExit) as info:
         main(["robustness", "paper-fig2", "--seed", "-1"])

@@ -623,6 +623,42 @@ def test_recorded_leader_that_keeps_moving_is_accepted(tmp_path: Path) -> None:
 
 @needs_paths
 @pytest.mark.parametrize(
+    ("far", "expected"),
+    [
+        # one sample 1e300 m off: the spline through it is that fast from the start
+        (1e300, "leader speed 8.33e+298 m/s is over 100 m/s (as robot.v_max) at t = 0 s"),
+        # 1e9 m: within float range, and 8e7 m/s where the first samples move at 0.3 m/s
+        (1e9, "leader speed 8.33e+07 m/s is over 100 m/s (as robot.v_max) at t = 0 s"),
+    ],
+)
+def test_recorded_leader_is_held_to_the_bounds_at_the_door(
+    tmp_path: Path, far: float, expected: str
+) -> None:
+    # Before, both ran: every step a fallback on a non-finite leader, or a leader at 1.9e9 m/s.
+    rows = [(0.0, 0.0, 0.0), (1.0, 0.3, 0.0), (2.0, 0.6, 0.0), (3.0, 0.9, 0.0), (4.0, far, 0.0)]
+    with pytest.raises(ScenarioError) as info:
+        load_scenario(_csv_scenario(tmp_path, rows))
+    assert _problem_fields(info.value) == ["leader"]
+    (message,) = [m for _, m in info.value.problems]
+    assert message.startswith(expected), message
+    assert f"the spline through the recording {tmp_path / 'rec.csv'} gives that" in message
+
+
+@needs_paths
+def test_recorded_leader_far_off_but_slow_is_refused_by_position(tmp_path: Path) -> None:
+    # 2e6 m off, moving at 0.3 m/s: fine for the speed check, beyond 1e6 m for the position
+    rows = [(float(t), 2e6 + 0.3 * t, 0.0) for t in range(61)]
+    with pytest.raises(ScenarioError) as info:
+        load_scenario(_csv_scenario(tmp_path, rows))
+    (message,) = [m for _, m in info.value.problems]
+    assert message.startswith("leader position (2e+06, 0) m leaves [-1e+06, 1e+06] m at t = 0 s")
+    # the same recording near the origin runs
+    near = [(t, x - 2e6, y) for t, x, y in rows]
+    assert load_scenario(_csv_scenario(tmp_path, near)).leader.path == "csv"
+
+
+@needs_paths
+@pytest.mark.parametrize(
     "leader",
     [
         {"path": "circle", "radius": 2e-3, "rate": 1e-3},

@@ -110,10 +110,18 @@ def _note_unused_avoidance(sc: Scenario, source: str) -> None:
 
 
 def _note_recording_end(sc: Scenario, source: str) -> None:
-    """A ``csv`` leader whose samples end before the run needs them: say what happens then."""
+    """A ``csv`` leader whose samples start after 0 or end before the run needs them."""
     if getattr(sc.leader, "path", None) != "csv":
         return
     leader = sc.build_leader()
+    start = float(getattr(leader, "t", (-math.inf,))[0])
+    if start > 0.0:
+        print(
+            f"note: {source}: leader: the recording starts at {start:g} s and the run at 0 s; "
+            "before its first sample the leader drives straight at its first velocity "
+            "(times are the run's: shift them to start the recording at 0)",
+            file=sys.stderr,
+        )
     end = float(getattr(leader, "t", (math.inf,))[-1])
     needed = sc.duration + sc.mpc.horizon
     if end < needed:

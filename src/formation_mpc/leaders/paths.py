@@ -502,8 +502,11 @@ class RecordedPath(Leader):
                 samples are ones :class:`RecordedPath` rejects.
         """
         where = os.fspath(path)
+        if os.path.isdir(path):
+            raise ConfigurationError("leader.file", f"{where}: is a folder, expected a CSV file")
         try:
-            with open(path, newline="", encoding="utf-8") as fh:
+            # utf-8-sig: a byte-order mark (spreadsheets write one) is not part of the header
+            with open(path, newline="", encoding="utf-8-sig") as fh:
                 rows = [
                     (n, r)
                     for n, r in enumerate(csv.reader(fh), start=1)

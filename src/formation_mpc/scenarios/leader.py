@@ -24,6 +24,8 @@ from scipy.optimize import minimize_scalar
 from formation_mpc.leaders import Leader
 from formation_mpc.leaders.paths import make_leader
 from formation_mpc.scenarios.fields import (
+    MAX_MAGNITUDE,
+    MAX_SPEED,
     Angle,
     Coordinate,
     Point,
@@ -174,6 +176,8 @@ class CsvLeader(Section):
         base = (info.context or {}).get("base_dir")
         if not file.is_absolute() and base is not None:
             file = Path(base) / file
+        if file.is_dir():
+            raise ValueError(f"{file} is a folder, expected a CSV file")
         if not file.is_file():
             where = "" if base is None else " (relative paths start at the scenario's folder)"
             raise ValueError(f"no such file: {file}{where}")
@@ -279,8 +283,41 @@ def _slowest(leader: Leader, t0: float, t1: float) -> tuple[float, float, bool]:
     return best_t, best_v, True
 
 
+def _out_of_bounds(leader: Leader, t0: float, t1: float) -> tuple[float, str] | None:
+    """``(time, what)``: the first sample on ``[t0, t1]`` beyond the bounds at the door.
+
+    Positions within :data:`~formation_mpc.scenarios.fields.MAX_MAGNITUDE` and speeds within
+    :data:`~formation_mpc.scenarios.fields.MAX_SPEED`, sampled as :func:`_slowest` samples.
+    """
+    span = t1 - t0
+    n = int(min(_MAX_SPEED_SAMPLES, max(_MIN_SPEED_SAMPLES, _SPEED_SAMPLES_PER_SECOND * span + 1)))
+    t = np.linspace(t0, t1, n)
+    with np.errstate(all="ignore"):
+        p, dp, _ = leader.derivatives(t)
+        speed = np.hypot(dp[:, 0], dp[:, 1])
+    far = np.flatnonzero(np.any(np.abs(p) > MAX_MAGNITUDE, axis=1))
+    fast = np.flatnonzero(speed > MAX_SPEED)
+    if far.size and (not fast.size or far[0] <= fast[0]):
+        k = int(far[0])
+        return float(t[k]), (
+            f"leader position ({p[k, 0]:.3g}, {p[k, 1]:.3g}) m leaves "
+            f"[{-MAX_MAGNITUDE:g}, {MAX_MAGNITUDE:g}] m"
+        )
+    if fast.size:
+        k = int(fast[0])
+        return float(t[k]), (
+            f"leader speed {speed[k]:.3g} m/s is over {MAX_SPEED:g} m/s (as robot.v_max)"
+        )
+    return None
+
+
 def leader_speed_problem(section: LeaderSection, duration: float, horizon: float) -> str | None:
-    """Why the leader stops (or its speed is not finite) in the run, or None if it does not.
+    """Why the leader stops, speeds or strays beyond bounds in the run, or None if not.
+
+    Refused: a speed that is not finite, at most :data:`MIN_LEADER_SPEED`, or over
+    :data:`~formation_mpc.scenarios.fields.MAX_SPEED`, or a position beyond
+    :data:`~formation_mpc.scenarios.fields.MAX_MAGNITUDE` (the bounds the other leaders'
+    numbers are held to at the door; a recording is held to them through its spline).
 
     Args:
         section: The validated leader section.
@@ -299,6 +336,16 @@ def leader_speed_problem(section: LeaderSection, duration: float, horizon: float
             f"leader speed is not a finite number at t = {when:.4g} s (got {speed}); "
             f"allowed: a finite speed > {MIN_LEADER_SPEED:g} m/s {window}"
         )
+    beyond = _out_of_bounds(leader, 0.0, t1)
+    if beyond is not None:
+        hint = ""
+        if isinstance(section, CsvLeader):
+            hint = (
+                f"; the spline through the recording {section.file} gives that near "
+                f"t = {beyond[0]:.4g} s: a sample far off, or samples that jump faster than "
+                "they are spaced"
+            )
+        return f"{beyond[1]} at t = {beyond[0]:.4g} s {window}{hint}"
     if speed <= MIN_LEADER_SPEED:
         hint = ""
         if isinstance(section, CsvLeader):
