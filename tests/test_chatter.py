@@ -90,7 +90,7 @@ def test_the_paper_scenarios_do_not_chatter(name):
     assert set(chatter_per_minute(cmds, times, LIMITS, names).values()) == {0.0}
 
 
-def test_teams_with_avoidance_default_to_the_rate_penalty():
+def test_teams_default_to_the_rate_penalty():
     from formation_mpc.scenarios import load_scenario
     from formation_mpc.scenarios.team import DEFAULT_TEAM_RATE_WEIGHT, DEFAULT_TEAM_START_FACTOR
     from formation_mpc.scenarios.team_checks import team_mpc
@@ -106,7 +106,11 @@ def test_teams_with_avoidance_default_to_the_rate_penalty():
     assert filled.start_factor == DEFAULT_TEAM_START_FACTOR == 1.0
     assert filled.settings().start_factor == 1.0
     assert wedge.mpc.settings().start_factor == 10.0  # the paper's scenarios keep 10
-    assert team_mpc(wedge.mpc, {**data, "safety_radius": None}) is wedge.mpc  # no avoidance
+    # without avoidance too (on the paper's cost, 57 of 72 such teams chattered)
+    no_avoidance = team_mpc(wedge.mpc, {**data, "safety_radius": None})
+    assert no_avoidance.rate_weight == DEFAULT_TEAM_RATE_WEIGHT
+    assert no_avoidance.start_factor == DEFAULT_TEAM_START_FACTOR
+    assert not no_avoidance.escape  # the escape starts only with obstacles
     obstacles_only = {**data, "safety_radius": None, "obstacles": ({"center": [0, 0]},)}
     assert team_mpc(wedge.mpc, obstacles_only).rate_weight == DEFAULT_TEAM_RATE_WEIGHT
     assert team_mpc(wedge.mpc, {**data, "model": "l-psi"}) is wedge.mpc  # the paper's cost
@@ -116,3 +120,32 @@ def test_teams_with_avoidance_default_to_the_rate_penalty():
     assert kept.start_factor == DEFAULT_TEAM_START_FACTOR  # the other one filled in
     both = given.model_copy(update={"start_factor": 10.0})
     assert team_mpc(both, data) is both
+
+
+def test_a_team_without_avoidance_does_not_chatter_on_the_teams_default():
+    from formation_mpc.results.metrics import compute_metrics
+    from formation_mpc.scenarios import scenario_from_dict
+    from formation_mpc.scenarios.building import build_team_controller
+    from formation_mpc.scenarios.simulation import simulate
+
+    # The simplest team a user writes: a wedge of three behind a line leader, started 1 m
+    # behind its slots, no safety radius and no obstacles. On the paper's cost its turn
+    # rates swing between the limits while it closes on the slots (measured 8, 8 and 6
+    # steps a minute); the teams' default penalty on input changes smooths them to 0.
+    doc = {
+        "name": "wedge3-plain",
+        "model": "team",
+        "duration": 30.0,
+        "robot": {"d": 0.1, "v_max": 0.8, "w_max": "pi/2"},
+        "leader": {"path": "line", "start": [0, 0], "heading": 0, "speed": 0.3},
+        "pattern": {"type": "wedge", "n": 3, "spacing": 0.5},
+        "mpc": {"horizon": 2.0, "step": 0.2, "P": [0.5, 0.5], "S": [1, 1], "K": [0.8, 0.8]},
+    }
+    results = {}
+    for label, extra in (("default", {}), ("paper", {"rate_weight": [0, 0], "start_factor": 10})):
+        sc = scenario_from_dict({**doc, "mpc": {**doc["mpc"], **extra}})
+        results[label] = compute_metrics(simulate(sc, build_team_controller(sc)))
+    assert results["paper"]["chatter_max"] > 1.0  # the bound the issue sets: 1 a minute
+    assert results["default"]["chatter_max"] == 0.0
+    settled = [f["settling_time"] for f in results["default"]["followers"].values()]
+    assert all(t is not None and t < 15.0 for t in settled), settled

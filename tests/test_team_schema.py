@@ -448,6 +448,27 @@ def test_bad_team_followers(followers: list[Any], field: str, fragment: str) -> 
             "f2's hand point starts 0.0000 m from f1's hand point",
         ),
         (
+            # In the obstacle only with the jitter (seed 1; unjittered the start is 0.45 m
+            # from its centre): the jitter put it there, not the offset the file leaves out.
+            {
+                "followers": None,
+                "pattern": {"type": "column", "n": 2, "spacing": 0.5, "jitter": 0.3, "seed": 1},
+                "obstacles": [{"center": [-1.6, 0.45], "radius": 0.3}],
+            },
+            "pattern.jitter",
+            "f1's centre starts inside obstacles[0] (0.2284 m from its centre",
+        ),
+        (
+            # ... and inside without it as well: the offset put it there.
+            {
+                "followers": None,
+                "pattern": {"type": "column", "n": 2, "spacing": 0.5, "jitter": 0.01, "seed": 1},
+                "obstacles": [{"center": [-1.6, 0.1], "radius": 0.3}],
+            },
+            "pattern.start_offset",
+            "f1's centre starts inside obstacles[0]",
+        ),
+        (
             {"obstacles": [{"center": [0, 3], "radus": 0.5}]},
             "obstacles[0].radus",
             "unknown key 'radus'; did you mean 'radius'? allowed: center, radius",

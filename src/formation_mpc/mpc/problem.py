@@ -158,8 +158,8 @@ class MPCSettings:
         start_factor: With ``warm_start="best"``, how many times lower the roll-out's merit
             must be for a step to start from it, >= 1 (default 10: on the paper's scenarios
             the roll-out is then taken only where the constructed plan is trapped, and the
-            closed-loop cost changes by at most 0.01%). 1 takes whichever is lower; teams
-            with collision avoidance default to it (see ``docs/settings.md``).
+            closed-loop cost changes by at most 0.01%). 1 takes whichever is lower; team
+            scenarios default to it (see ``docs/settings.md``).
         escape: With obstacle slots (teams' avoidance), offer a follower stopped facing
             an obstacle the turn-then-drive first guesses of
             :meth:`MPCProblem._escape` (default off; teams with obstacles default to on).

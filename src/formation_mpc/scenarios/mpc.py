@@ -79,7 +79,7 @@ class MpcConfig(Section):
         input_delay: Whole steps between a command and its execution that the MPC predicts
             through, >= 0; default 0.
         rate_weight: ``[r_v, r_w]`` weights of the input-rate penalty, >= 0; default
-            ``[0, 0]`` (the paper's cost).
+            ``[0, 0]`` (the paper's cost), for teams ``[0.1, 0.05]``.
         qp: The SQP's QP form: ``"auto"`` (default: dense up to
             :data:`~formation_mpc.mpc.problem.DENSE_MAX_INPUTS` inputs over the horizon,
             structured beyond), ``"dense"`` or ``"structured"`` (see :attr:`MPCSettings.qp`).
@@ -90,8 +90,8 @@ class MpcConfig(Section):
         region_penalty: The SQP's l1 penalty on terminal-region violation, > 0; default
             none: 10 up to 10 intervals, 1 beyond (see :attr:`MPCSettings.region_penalty`).
         start_factor: How many times lower the roll-out's merit must be for a step to start
-            from it (``warm_start: best``), >= 1; default 10, for teams with collision
-            avoidance 1 (see :attr:`MPCSettings.start_factor`).
+            from it (``warm_start: best``), >= 1; default 10, for teams 1 (see
+            :attr:`MPCSettings.start_factor`).
         escape: Offer a follower stopped facing an obstacle first guesses that turn on
             the spot before they drive (see :attr:`MPCSettings.escape`); default off, for
             teams with obstacles on.

@@ -41,7 +41,9 @@ __all__ = [
 DEFAULT_AVOIDANCE_WEIGHT: float = Avoidance.weight
 
 #: Weights ``[r_v, r_w]`` of the input-rate penalty (``mpc.rate_weight``) for a team scenario
-#: with collision avoidance (a ``safety_radius`` or ``obstacles``) that gives none. Where
+#: that gives none. Without avoidance, on the paper's cost, 57 of 72 teams written from the
+#: documented patterns and leaders chattered (up to 19.5 steps a minute, while they close on
+#: their slots); with it none does. Where
 #: avoidance competes with the links, the paper's cost lets commands jump between their
 #: limits from step to step: the capped iterations end unconverged and the first turn rate of
 #: such a plan flips sign from one step to the next. A penalty on the speed alone, (0.1, 0),
@@ -52,8 +54,9 @@ DEFAULT_AVOIDANCE_WEIGHT: float = Avoidance.weight
 #: (``benchmarks/team_chatter_study.py``; see docs/settings.md).
 DEFAULT_TEAM_RATE_WEIGHT: tuple[float, float] = (0.1, 0.05)
 
-#: ``mpc.start_factor`` for the same teams: every step starts from the better of the
-#: constructed plan and the feed-forward roll-out (the paper's scenarios keep 10).
+#: ``mpc.start_factor`` for every team scenario that gives none: every step starts from the
+#: better of the constructed plan and the feed-forward roll-out (the paper's scenarios, and
+#: ``team-paper-fig2``, which sets it, keep 10).
 DEFAULT_TEAM_START_FACTOR: float = 1.0
 
 #: ``mpc.escape`` for team scenarios with obstacles: a follower stopped facing an obstacle

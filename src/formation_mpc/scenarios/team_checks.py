@@ -225,11 +225,27 @@ def pattern_fits(pattern: PatternConfig | None, data: Mapping[str, Any]) -> Patt
     names = [lk.follower for lk in links]
     linked = ["leader" in lk.refs for lk in links]
 
+    # Who is on the leader or in an obstacle without the jitter: the jitter put the others
+    # there (a start the file does not give is not the offset's fault).
+    unjittered: set[tuple[int, str]] = set()
+    if pattern.jitter > 0:
+
+        def seen(i: int, kind: str) -> str:
+            unjittered.add((i, kind))
+            return ""
+
+        still = pattern_start_poses(pattern.model_copy(update={"jitter": 0.0}), robot.d, leader)
+        obstacles = data.get("obstacles") or ()
+        start_problems(names, still, robot.d, linked, leader, obstacles, seen, str, str)
+
     def field(i: int, kind: str) -> str:
         # Two robots on top of each other: the jitter put them there, or (the offset moves
-        # all alike) the spacing; one on the leader or in an obstacle: where they start.
+        # all alike) the spacing; one on the leader or in an obstacle: where they start,
+        # unless it is only there with the jitter.
         if kind == "pair":
             return "jitter" if pattern.jitter > 0 else "spacing"
+        if pattern.jitter > 0 and (i, kind) not in unjittered:
+            return "jitter"
         return "start_offset"
 
     problems = start_problems(
@@ -270,21 +286,18 @@ def safety_problem(scenario: Scenario, radius: float) -> tuple[str, str] | None:
 def team_mpc(mpc: MpcConfig, data: Mapping[str, Any]) -> MpcConfig:
     """The ``mpc`` section with a team's defaults filled in, so that it resolves with them.
 
-    A team with collision avoidance (a ``safety_radius`` or ``obstacles``) whose section
-    gives no ``rate_weight`` gets :data:`~formation_mpc.scenarios.team.DEFAULT_TEAM_RATE_WEIGHT`,
-    and none ``start_factor``
+    A team whose section gives no ``rate_weight`` gets
+    :data:`~formation_mpc.scenarios.team.DEFAULT_TEAM_RATE_WEIGHT`, and none ``start_factor``
     :data:`~formation_mpc.scenarios.team.DEFAULT_TEAM_START_FACTOR`; one with obstacles that
-    gives no ``escape`` gets :data:`~formation_mpc.scenarios.team.DEFAULT_TEAM_ESCAPE`; every
-    other section is
-    returned as it is (the paper's cost and first guesses).
+    gives no ``escape`` gets :data:`~formation_mpc.scenarios.team.DEFAULT_TEAM_ESCAPE`. The
+    other models' sections are returned as they are (the paper's cost and first guesses).
 
     Args:
         mpc: The validated section.
         data: The fields of the scenario validated before it (``model``,
             ``safety_radius``, ``obstacles``).
     """
-    avoids = data.get("safety_radius") is not None or bool(data.get("obstacles"))
-    if data.get("model") != TEAM_MODEL or not avoids:
+    if data.get("model") != TEAM_MODEL:
         return mpc
     given = mpc.model_fields_set
     update: dict[str, Any] = {}

@@ -9,4 +9,6 @@ robot: {d: 0.1, v_max: 0.8, w_max: pi/2}   # v_min is 0
 leader: {path: circle, center: [0, 0], radius: 0.8, rate: 0.5, phase: 0}
 followers:              # each follower carries its link; followers start at rest
   - {name: j, pose: [1.0, -0.8, pi/2], leader: leader, l: 0.5, psi: pi}
-mpc: {horizon: 2.0, step: 0.2, max_iterations: 5, P: [0.5, 0.5], S: [1, 1], K: [0.8, 0.8], terminal_region: true}
+# The paper's cost and first guess, as paper-fig2 has them (a team otherwise defaults to a
+# penalty on input changes, rate_weight [0.1, 0.05], and start_factor 1).
+mpc: {horizon: 2.0, step: 0.2, max_iterations: 5, P: [0.5, 0.5], S: [1, 1], K: [0.8, 0.8], terminal_region: true, rate_weight: [0, 0], start_factor: 10}

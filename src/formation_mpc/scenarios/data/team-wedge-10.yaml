@@ -2,7 +2,7 @@
 # follower runs its own MPC with local information (its refs' published plans); collision
 # avoidance keeps centres 0.3 m apart. The robots start in their slots, 0.5 m behind.
 # It gives the penalty on turn-rate changes as well as on speed changes that is now the
-# default of teams with avoidance, [0.1, 0.05], explicitly: under 1 cm / 0.01 rad of
+# teams' default, [0.1, 0.05], explicitly: under 1 cm / 0.01 rad of
 # measurement noise with 20% of the plans lost, [0.1, 0] let commands chatter (121 steps a
 # minute) and the links drift to 0.17 m / 0.84 rad; with [0.1, 0.05] no chatter and
 # 0.057 m / 0.083 rad (README, robustness; docs/settings.md, rate_weight).
