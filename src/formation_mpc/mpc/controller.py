@@ -510,7 +510,7 @@ class FormationMPC:
         info = StepInfo(
             cost=cost,
             iterations=0 if res is None else res.iterations,
-            status=status if not fault else f"{fault}: {status}",
+            status=status if not fault or status == fault else f"{fault}: {status}",
             solve_ms=(time.perf_counter() - t_start) * 1e3 if solve_ms is None else solve_ms,
             terminal_ok=terminal_ok,
             predicted_poses=pred_poses,

@@ -277,9 +277,13 @@ def _not_reserved(value: str) -> str:
         raise ValueError(f"{value!r} is reserved (the time column of trajectory.csv)")
     for prefix in _RESERVED_PREFIXES:
         if value.startswith(prefix):
+            columns = (
+                "the leader's columns of trajectory.csv (leader_x, leader_y, leader_v, ...)"
+                if prefix == "leader_"
+                else "the formation states' columns of trajectory.csv (l_ij, psi_ij, ...)"
+            )
             raise ValueError(
-                f"{value!r} is reserved: names starting with {prefix!r} collide with the "
-                "formation states' columns of trajectory.csv (l_ij, psi_ij, ...)"
+                f"{value!r} is reserved: names starting with {prefix!r} collide with {columns}"
             )
     return value
 
