@@ -319,3 +319,14 @@ def test_animate_command_refuses_a_tiny_speedup_with_exit_2(tmp_path, capsys, mo
     assert len(err) == 1 and err[0].startswith("error: speedup: 1e-09 would show a frame")
     assert "allowed: 0.02 <= speedup < inf" in err[0] and "internal error" not in err[0]
     assert not out.exists()
+
+
+def test_animate_command_refuses_an_out_name_that_disagrees_with_mp4(tmp_path, capsys):
+    from formation_mpc import cli
+
+    # it used to write a.mp4 in place of the a.gif asked for
+    out = tmp_path / "a.gif"
+    assert cli.main(["animate", str(tmp_path), "--out", str(out), "--mp4", "--quiet"]) == 2
+    (line,) = capsys.readouterr().err.strip().splitlines()
+    assert line.startswith(f"error: animate: --out {out} and --mp4 disagree"), line
+    assert not list(tmp_path.iterdir())

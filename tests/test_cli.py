@@ -447,3 +447,26 @@ def test_avoidance_settings_without_effect_are_noted(tmp_path, capsys):
     f.write_text(f.read_text() + "safety_radius: 0.3\n")
     assert main(["validate", str(f)]) == 0
     assert "no effect" not in capsys.readouterr().err
+
+
+@pytest.mark.parametrize(
+    ("duration", "steps"), [(0.7, 4), (0.3, 2), (12.5, 63), (12.1, 61), (12.0, 60), (0.09, 0)]
+)
+def test_a_run_takes_the_nearest_whole_number_of_steps_a_half_rounding_up(duration, steps):
+    from formation_mpc.sim.loop import run_steps
+
+    # 0.7 / 0.2 is 3.4999... and 12.5 / 0.2 is 62.5: round() gave 3 and 62 (float error, and
+    # half to even), so whether a half step ran depended on the numbers
+    assert run_steps(duration, 0.2) == steps
+
+
+def test_a_duration_off_the_step_grid_is_noted(tmp_path, capsys):
+    doc = yaml.safe_load((ROOT / "src/formation_mpc/scenarios/data/paper-fig2.yaml").read_text())
+    for duration, noted in ((0.7, True), (0.6, False)):
+        doc["duration"] = duration
+        path = tmp_path / "d.yaml"
+        path.write_text(yaml.safe_dump(doc))
+        assert main(["validate", str(path)]) == 0
+        err = capsys.readouterr().err
+        note = "duration: 0.7 s is 3.5 steps of 0.2 s; the run takes the nearest whole number, 4"
+        assert (note in err) is noted, err

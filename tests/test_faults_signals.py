@@ -154,6 +154,11 @@ def test_signal_during_the_loop(signals, short, tmp_path):
     assert code == 130 and "Traceback" not in err
     m = _complete_and_interrupted(out)
     assert "t = " in m["reason"]
+    # the first signal names the stop; no figure, and the folder says so
+    by = "SIGTERM" if signals[0] == signal.SIGTERM else "the user (SIGINT)"
+    assert m["reason"].startswith(f"interrupted by {by} at t = "), m["reason"]
+    assert not (out / "figure.png").exists()
+    assert m["figure_error"].startswith("not drawn: the run was interrupted; `formation-mpc plot")
 
 
 @pytest.mark.parametrize(

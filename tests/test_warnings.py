@@ -275,3 +275,29 @@ def test_warnings_in_metrics_are_json_and_the_line_is_short():
     json.dumps(metrics["warnings"], allow_nan=False)
     line = warning_line(metrics["warnings"], limit=2)
     assert line.startswith("warnings: fallback at") and line.endswith("(+1 more)")
+
+
+def test_metrics_give_the_closest_robots_and_obstacle_edge_within_the_limits_too():
+    # f3 (at y = 0.5) passes 0.2 m from an obstacle's edge, outside the 0.15 m clearance,
+    # and the rows are 0.5 m apart: no warning, but metrics.json still says how close
+    result = team(obstacles=[[5.0, 1.0, 0.3]])
+    x = result.follower_poses[: len(result.commands), 2, 0]
+    clear = np.hypot(x - 5.0, 0.5) - 0.3
+    result.diagnostics["min_clearance"] = list(clear)
+    assert kinds(result) == []
+    closest = compute_metrics(result)["closest"]
+    k = int(np.argmin(clear))
+    assert closest["obstacle"] == {
+        "distance": pytest.approx(clear.min()),  # 0.2004 m: the closest sample to 0.2 m
+        "time": pytest.approx(result.times[k]),
+        "robot": "f3",
+        "obstacle": 0,
+        "clearance": pytest.approx(0.15),
+    }
+    assert closest["robots"]["distance"] == pytest.approx(0.5)
+    assert closest["robots"]["pair"] in (["f1", "f2"], ["f2", "f3"])
+    assert closest["robots"]["safety_radius"] == 0.3
+    # a paper model's run has neither column: no entry
+    result.diagnostics.pop("min_clearance")
+    result.diagnostics.pop("min_separation")
+    assert "closest" not in compute_metrics(result)

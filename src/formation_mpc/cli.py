@@ -65,6 +65,7 @@ from formation_mpc.scenarios import (
     list_scenarios,
     load_scenario,
 )
+from formation_mpc.sim.loop import run_steps
 
 __all__ = ["main"]
 
@@ -82,6 +83,7 @@ def _warn_feasibility(sc: Scenario, source: str) -> int:
     Also notes a recorded leader that ends before the run (and its last horizon) does.
     """
     _note_recording_end(sc, source)
+    _note_duration(sc, source)
     if not sc.is_team:
         return 0
     _note_unused_avoidance(sc, source)
@@ -105,6 +107,19 @@ def _note_unused_avoidance(sc: Scenario, source: str) -> None:
         print(
             f"note: {source}: avoidance_weight: {weight:g} has no effect without "
             "safety_radius or obstacles (nothing to avoid)",
+            file=sys.stderr,
+        )
+
+
+def _note_duration(sc: Scenario, source: str) -> None:
+    """A duration that is not a whole number of control steps: say how long the run is."""
+    ratio = sc.duration / sc.mpc.step
+    steps = run_steps(sc.duration, sc.mpc.step)
+    if abs(ratio - steps) > 1e-6 * max(1.0, ratio):
+        print(
+            f"note: {source}: duration: {sc.duration:g} s is {ratio:.6g} steps of "
+            f"{sc.mpc.step:g} s; the run takes the nearest whole number, {steps} "
+            f"({round(steps * sc.mpc.step, 9):g} s; a half step rounds up)",
             file=sys.stderr,
         )
 
@@ -294,11 +309,16 @@ def _cmd_plot(args: argparse.Namespace) -> int:
 
 
 def _cmd_animate(args: argparse.Namespace) -> int:
-    res = load_result(args.results_dir)
     default = "animation.mp4" if args.mp4 else "animation.gif"
     out = Path(args.out) if args.out else Path(args.results_dir) / default
     if args.mp4 and out.suffix.lower() != ".mp4":
-        out = out.with_suffix(".mp4")
+        print(
+            f"error: animate: --out {out} and --mp4 disagree: --mp4 writes an MP4; give "
+            "--out a name ending in .mp4, or leave out --mp4 (the name's ending picks the format)",
+            file=sys.stderr,
+        )
+        return EXIT_USAGE
+    res = load_result(args.results_dir)
     try:
         info = animate_result(
             res,
@@ -371,7 +391,9 @@ def build_parser() -> argparse.ArgumentParser:
         ),
     )
     p.add_argument(
-        "--debug", action="store_true", help="show tracebacks on errors (the exit status stays the same), and the debug log"
+        "--debug",
+        action="store_true",
+        help="show tracebacks on errors (the exit status stays the same), and the debug log",
     )
     p.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
     common = argparse.ArgumentParser(add_help=False)
@@ -455,7 +477,13 @@ def _add_run_parsers(sub: argparse._SubParsersAction, common: argparse.ArgumentP
     s.add_argument("results_dir", metavar="RESULTS_DIR")
     s.add_argument("--out", help="output file (default RESULTS_DIR/animation.gif, or .mp4)")
     s.add_argument("--fps", type=float, default=10, help="frames per second (default 10)")
-    s.add_argument("--speedup", type=float, default=None, help="playback speed vs real time")
+    s.add_argument(
+        "--speedup",
+        type=float,
+        default=None,
+        help="playback speed vs real time (default: the slowest that keeps the animation "
+        "within 400 frames)",
+    )
     s.add_argument("--trail", type=float, default=None, help="seconds of trail (default: all)")
     s.add_argument("--mp4", action="store_true", help="write an MP4 through ffmpeg")
     s.add_argument("--quiet", action="store_true", help="no progress line")

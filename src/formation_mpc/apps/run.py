@@ -40,6 +40,7 @@ from formation_mpc.results.warnings import CHATTER_LIMIT, rate_text
 from formation_mpc.scenarios import Scenario
 from formation_mpc.scenarios.building import build_controller, build_team_controller
 from formation_mpc.scenarios.simulation import simulate
+from formation_mpc.sim.loop import run_steps
 
 __all__ = [
     "LONG_RUN_STEPS",
@@ -269,7 +270,7 @@ def _redrawn_progress(label: str) -> Progress:
 
 def _expected_bytes(scenario: Scenario) -> int:
     """Room a run's folder needs: steps x columns (poses, commands, states, diagnostics)."""
-    n_steps = round(scenario.duration / scenario.mpc.step)
+    n_steps = run_steps(scenario.duration, scenario.mpc.step)
     nf = len(scenario.follower_names)
     return expected_run_bytes(n_steps, 1 + 5 * (nf + 1) + 3 * nf + 12)
 
@@ -280,7 +281,7 @@ def run_estimate(scenario: Scenario) -> tuple[int, float, float, int]:
     The time assumes 1 to 5 ms per follower and step (the paper's problems on one core);
     larger horizons and more iterations are slower.
     """
-    n_steps = round(scenario.duration / scenario.mpc.step)
+    n_steps = run_steps(scenario.duration, scenario.mpc.step)
     work = n_steps * len(scenario.follower_names) * max(scenario.mpc.intervals / 10, 1.0)
     return n_steps, work * 0.001, work * 0.005, _expected_bytes(scenario)
 
@@ -369,6 +370,12 @@ def _run_in(
             write_metrics(folder.path, metrics)
     if plot and not stops.requested:
         _draw(result, folder.path, metrics, compare, stops)
+    elif plot:  # a stop asked for: no figure drawn, and the folder says so
+        metrics["figure_error"] = (
+            f"not drawn: the run was interrupted; `formation-mpc plot {folder.path}` draws it"
+        )
+        with stops.writing():
+            write_metrics(folder.path, metrics)
     return result, metrics
 
 
@@ -421,12 +428,26 @@ def summary_line(metrics: dict[str, Any]) -> str:
         parts.append(f"solve {metrics['solve_ms']['median']:.2f} ms median")
     if (chatter := _chatter_part(metrics)) is not None:
         parts.append(chatter)
+    if (closest := _closest_part(metrics)) is not None:
+        parts.append(closest)
     if (recovered := _recovery_part(metrics.get("recovery"))) is not None:
         parts.append(recovered)
     if certified := certificate_line(metrics.get("certificate")):
         parts.append(certified)
     parts += [f"WARNING {w['message']}" for w in metrics.get("warnings", ())]
     return "; ".join(parts)
+
+
+def _closest_part(metrics: dict[str, Any]) -> str | None:
+    """``closest robots 0.320 m (f1-f2), obstacle edge 0.170 m (f3)``, or None (no such run)."""
+    closest = metrics.get("closest") or {}
+    parts = []
+    if (robots := closest.get("robots")) is not None:
+        pair = f" ({'-'.join(robots['pair'])})" if robots.get("pair") else ""
+        parts.append(f"closest robots {robots['distance']:.3f} m{pair}")
+    if (edge := closest.get("obstacle")) is not None:
+        parts.append(f"obstacle edge {edge['distance']:.3f} m ({edge['robot']})")
+    return ", ".join(parts) if parts else None
 
 
 def _chatter_part(metrics: dict[str, Any]) -> str | None:

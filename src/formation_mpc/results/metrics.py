@@ -15,7 +15,7 @@ from formation_mpc.results.chatter import chatter_metrics
 from formation_mpc.results.criteria import SETTLE_HOLD, THRESHOLDS
 from formation_mpc.results.record import SimResult
 from formation_mpc.results.recovery import clip_spans, recovery, recovery_summary
-from formation_mpc.results.warnings import fallback_counts, run_warnings
+from formation_mpc.results.warnings import closest_approach, fallback_counts, run_warnings
 
 __all__ = [
     "FOLLOWER_STATES",
@@ -83,7 +83,8 @@ def compute_metrics(result: SimResult) -> dict[str, Any]:
         "status": result.status,
         "reason": result.reason,
         "steps": len(result.commands),
-        "duration": float(times[-1]) if len(times) else 0.0,
+        # to the ns, as trajectory.csv's times (3 steps of 0.2 s: 0.6, not 0.6000000000000001)
+        "duration": round(float(times[-1]), 9) if len(times) else 0.0,
         "thresholds": {"distance_m": THRESHOLDS[0], "angle_rad": THRESHOLDS[1]},
         "closed_loop_cost": closed_loop_cost(result),
         "followers": {},
@@ -92,6 +93,9 @@ def compute_metrics(result: SimResult) -> dict[str, Any]:
         out["followers"][result.follower_names[f]] = _follower_entry(result, f, idx)
     out.update(_solver_statistics(result.diagnostics))
     out.update(chatter_metrics(result))
+    # the closest robots and obstacle edge of the run, within the limits or not
+    if (closest := closest_approach(result)) is not None:
+        out["closest"] = closest
     out["recovery"] = run_recovery(result)
     out["warnings"] = run_warnings(result)
     out["certificate"] = certificate_summary(result)

@@ -190,6 +190,47 @@ def _fallbacks(result: SimResult) -> list[dict[str, Any]]:
     ]
 
 
+def closest_approach(result: SimResult) -> dict[str, Any] | None:
+    """The run's closest two robots and closest centre to an obstacle's edge, broken or not.
+
+    ``{"robots": {"distance", "time", "pair", "safety_radius"}, "obstacle": {"distance",
+    "time", "robot", "obstacle", "clearance"}}`` from the ``min_separation`` and
+    ``min_clearance`` columns (sampled at the steps), each ``None`` where the run has no
+    such column (one robot, no obstacle); ``None`` when it has neither (a paper model).
+    """
+    sep, clear = _column(result, "min_separation"), _column(result, "min_clearance")
+    sep = np.where(np.isfinite(sep), sep, np.nan)
+    clear = np.where(np.isfinite(clear), clear, np.nan)
+    out: dict[str, Any] = {"robots": None, "obstacle": None}
+    if sep.size and not np.all(np.isnan(sep)):
+        k = int(np.nanargmin(sep))
+        robots: dict[str, Any] = {
+            "distance": float(sep[k]),
+            "time": _time(result, k),
+            "pair": None,
+            "safety_radius": result.safety_radius,
+        }
+        if len(result.follower_names) >= 2 and k < len(result.follower_poses):
+            pair, dist = closest_pair(*_robot_poses(result, k))
+            if np.isclose(dist, sep[k], rtol=1e-6, atol=1e-9):
+                robots["pair"] = pair
+        out["robots"] = robots
+    if clear.size and not np.all(np.isnan(clear)) and result.obstacles:
+        k = int(np.nanargmin(clear))
+        poses, names = _robot_poses(result, min(k, len(result.follower_poses) - 1))
+        obst = np.asarray(result.obstacles, dtype=float).reshape(-1, 3)
+        gap = np.linalg.norm(poses[:, None, :2] - obst[None, :, :2], axis=-1) - obst[None, :, 2]
+        f, o = np.unravel_index(int(np.argmin(gap)), gap.shape)
+        out["obstacle"] = {
+            "distance": float(clear[k]),
+            "time": _time(result, k),
+            "robot": names[int(f)],
+            "obstacle": int(o),
+            "clearance": result.obstacle_clearance,
+        }
+    return out if out["robots"] or out["obstacle"] else None
+
+
 def _robot_poses(result: SimResult, k: int) -> tuple[NDArray[np.float64], list[str]]:
     """Every robot's pose at sample ``k``: the followers (the leader is virtual)."""
     return np.asarray(result.follower_poses[k], dtype=float), list(result.follower_names)

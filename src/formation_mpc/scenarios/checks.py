@@ -41,6 +41,7 @@ from formation_mpc.scenarios.robot import RobotConfig
 from formation_mpc.scenarios.starts import start_problems
 from formation_mpc.scenarios.team import DEFAULT_AVOIDANCE_ORDER, DEFAULT_AVOIDANCE_WEIGHT
 from formation_mpc.scenarios.team_checks import safety_problem, team_followers
+from formation_mpc.sim.loop import run_steps
 
 if TYPE_CHECKING:
     from formation_mpc.scenarios.document import Scenario
@@ -360,7 +361,7 @@ def delay_fits(disturbances: DisturbancesConfig, data: Mapping[str, Any]) -> Dis
     ratio = duration / mpc.step
     if not ratio <= MAX_RUN_STEPS:
         return disturbances  # the run's length is refused on its own
-    steps = round(ratio)
+    steps = run_steps(duration, mpc.step)
     if disturbances.input_delay >= max(steps, 1):
         raise problem_error(
             [("input_delay", _delay_too_long(disturbances.input_delay, mpc.step, steps))]
@@ -381,7 +382,7 @@ def run_problems(scenario: Scenario) -> list[tuple[str, str]]:
                 f"at step {fmt(scenario.mpc.step)} s)",
             )
         )
-    elif round(steps) < 1:
+    elif run_steps(scenario.duration, scenario.mpc.step) < 1:
         problems.append(
             (
                 "duration",
@@ -398,9 +399,11 @@ def run_problems(scenario: Scenario) -> list[tuple[str, str]]:
         problems.append(("disturbances.plan_loss", reason))
     if scenario.model == TEAM_MODEL and scenario.mpc.input_delay:
         problems.append(("mpc.input_delay", "not yet supported for model team; allowed: 0"))
-    elif 1 <= round(steps) <= MAX_RUN_STEPS and scenario.mpc.input_delay >= round(steps):
+    elif 1 <= (n := run_steps(scenario.duration, scenario.mpc.step)) <= MAX_RUN_STEPS and (
+        scenario.mpc.input_delay >= n
+    ):
         # The MPC predicts through the commands in flight: one per step of the delay.
-        delay = _delay_too_long(scenario.mpc.input_delay, scenario.mpc.step, round(steps))
+        delay = _delay_too_long(scenario.mpc.input_delay, scenario.mpc.step, n)
         problems.append(("mpc.input_delay", delay))
     if scenario.model == TEAM_MODEL and scenario.safety_radius is not None and not problems:
         problem = safety_problem(scenario, scenario.safety_radius)

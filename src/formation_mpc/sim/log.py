@@ -47,7 +47,9 @@ class RunLog:
     def stopped(self, exc: BaseException, t: float) -> None:
         """Record why the run stopped early."""
         if isinstance(exc, KeyboardInterrupt):
-            self.status, self.reason = "interrupted", f"interrupted by the user at t = {t:.3f} s"
+            # raised with the signal's name by the stop requests (Ctrl-C is SIGINT)
+            by = {"SIGINT": "the user (SIGINT)", "SIGTERM": "SIGTERM"}.get(str(exc), "the user")
+            self.status, self.reason = "interrupted", f"interrupted by {by} at t = {t:.3f} s"
         else:
             self.status = "failed"
             self.reason = f"{type(exc).__name__} at t = {t:.3f} s: {exc}"

@@ -14,6 +14,7 @@ A run that fails or is interrupted midway returns what it computed, with ``statu
 from __future__ import annotations
 
 import copy
+import math
 from collections.abc import Callable
 from typing import Any, Protocol
 
@@ -30,7 +31,7 @@ from formation_mpc.sim.disturbances import Disturbances
 from formation_mpc.sim.log import RunLog
 from formation_mpc.sim.measure import FormationMeasure
 
-__all__ = ["Controller", "Probe", "closed_loop", "record_run", "run_closed_loop"]
+__all__ = ["Controller", "Probe", "closed_loop", "record_run", "run_closed_loop", "run_steps"]
 
 #: Extra diagnostic columns measured on the true poses at the start of each step.
 Probe = Callable[[NDArray[np.float64]], dict[str, float]]
@@ -51,6 +52,15 @@ class Controller(Protocol):
         """Commands ``(n_followers, 2)`` and diagnostics (a mapping, or has ``as_row``)."""
         ...
 
+
+
+def run_steps(duration: float, step: float) -> int:
+    """Control steps a run of ``duration`` takes at ``step``: the nearest whole number.
+
+    A half step rounds up (``0.7`` s at ``0.2`` s steps runs 4), and the quotient's
+    floating-point error does not decide it (``0.7 / 0.2`` is 3.4999...).
+    """
+    return math.floor(duration / step + 0.5 + 1e-9)
 
 def _diag_row(info: Any) -> dict[str, Any]:
     """A step's diagnostics as scalar columns (``info.as_row()``, or a mapping's scalars)."""
@@ -89,7 +99,7 @@ def run_closed_loop(
         leader: The virtual leader.
         robot: Followers' limits; every command is clipped into them before it is applied.
         initial_poses: Followers' poses at ``t = 0``, ``(n_followers, 3)``; they start at rest.
-        duration: Simulated time (s); ``round(duration / step)`` steps are run.
+        duration: Simulated time (s); :func:`run_steps` steps are run.
         step: Control interval (s).
         disturbances: Noise, delay and leader information, as wrappers around the plant and
             the leader channel (default: none). The record holds the true poses and the
@@ -108,7 +118,7 @@ def run_closed_loop(
     channel = LeaderChannel(leader)
     plant, channel = (disturbances or Disturbances()).wrap(plant, channel, nf)
     log = RunLog(step) if log is None else log
-    n_steps = round(duration / step)
+    n_steps = run_steps(duration, step)
     controller.reset()
     k = 0
     try:

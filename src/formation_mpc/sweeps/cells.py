@@ -22,6 +22,7 @@ import numpy as np
 
 from formation_mpc.core.errors import ScenarioError
 from formation_mpc.scenarios import Scenario, load_scenario
+from formation_mpc.sim.loop import run_steps
 from formation_mpc.sweeps.progress import NoProgress, Progress
 from formation_mpc.sweeps.study import (
     START_AXIS,
@@ -268,7 +269,7 @@ def build_cells(study: Study, base: Scenario, *, progress: Progress | None = Non
                 cid = cell_id(values)
                 if cid not in seen:
                     seen.add(cid)
-                    steps = round(scenario.duration / scenario.mpc.step)
+                    steps = run_steps(scenario.duration, scenario.mpc.step)
                     cells.append(Cell(cid, values, scenario.to_dict(), steps))
             if i % PROGRESS_EVERY == 0 or i == total:
                 report.advance((i - 1) % PROGRESS_EVERY + 1, bad_now)
