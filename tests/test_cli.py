@@ -470,3 +470,34 @@ def test_a_duration_off_the_step_grid_is_noted(tmp_path, capsys):
         err = capsys.readouterr().err
         note = "duration: 0.7 s is 3.5 steps of 0.2 s; the run takes the nearest whole number, 4"
         assert (note in err) is noted, err
+
+
+def test_starts_inside_the_safety_radius_or_an_obstacles_clearance_are_noted(tmp_path, capsys):
+    # They used to pass validate in silence, and the run's first warning (a breach at 0 s)
+    # read like a controller failure.
+    doc = {
+        "name": "close-starts",
+        "model": "team",
+        "duration": 10.0,
+        "robot": {"d": 0.1, "v_max": 0.8, "w_max": "pi/2"},
+        "leader": {"path": "line", "start": [0, 0], "heading": 0, "speed": 0.3},
+        "followers": [
+            {"name": "a", "pose": [-0.5, 0.1, 0], "leader": "leader", "l": 0.5, "psi": 2.5},
+            {"name": "b", "pose": [-0.5, -0.05, 0], "leader": "leader", "l": 0.5, "psi": -2.5},
+        ],
+        "safety_radius": 0.3,
+        "obstacles": [{"center": [-0.5, 0.3], "radius": 0.15}],
+        "mpc": {"horizon": 2.0, "step": 0.2, "P": [0.5, 0.5], "S": [1, 1], "K": [0.8, 0.8]},
+    }
+    path = tmp_path / "s.yaml"
+    path.write_text(yaml.safe_dump(doc))
+    assert main(["validate", str(path)]) == 0
+    err = capsys.readouterr().err
+    assert "a and b start 0.150 m apart, inside safety_radius = 0.3 m" in err, err
+    assert "a starts 0.050 m from obstacles[0]'s edge, inside the clearance" in err, err
+    # apart, and clear of the edge: no note
+    doc["followers"][1]["pose"] = [-0.5, -0.4, 0]
+    doc["obstacles"] = [{"center": [-0.5, 0.6], "radius": 0.15}]
+    path.write_text(yaml.safe_dump(doc))
+    assert main(["validate", str(path)]) == 0
+    assert "note:" not in capsys.readouterr().err

@@ -35,6 +35,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import yaml
 
 from formation_mpc import __version__
@@ -87,6 +88,7 @@ def _warn_feasibility(sc: Scenario, source: str) -> int:
     if not sc.is_team:
         return 0
     _note_unused_avoidance(sc, source)
+    _note_close_starts(sc, source)
     warnings = sc.feasibility_warnings()
     for w in warnings:
         print(f"warning: {source}: {w.message}{_spans_note(w.spans)}", file=sys.stderr)
@@ -109,6 +111,43 @@ def _note_unused_avoidance(sc: Scenario, source: str) -> None:
             "safety_radius or obstacles (nothing to avoid)",
             file=sys.stderr,
         )
+
+
+def _note_close_starts(sc: Scenario, source: str) -> None:
+    """Robots that start inside the safety radius, or inside an obstacle's clearance.
+
+    The run then warns of a breach at 0 s, which is where the robots were put, not what the
+    controller did: say so before it runs.
+    """
+    radius = sc.safety_radius
+    if radius is None:
+        return
+    poses = np.asarray(sc.initial_poses, dtype=float)
+    names = list(sc.follower_names)
+    c = poses[:, :2]
+    gaps = np.linalg.norm(c[:, None, :] - c[None, :, :], axis=-1)
+    close = [(i, j) for i in range(len(c)) for j in range(i + 1, len(c)) if gaps[i, j] < radius]
+    if close:
+        i, j = min(close, key=lambda ij: gaps[ij])
+        more = f" (and {len(close) - 1} more pairs)" if len(close) > 1 else ""
+        print(
+            f"note: {source}: {names[i]} and {names[j]} start {gaps[i, j]:.3f} m apart, inside "
+            f"safety_radius = {radius:g} m{more}: the run warns of it at 0 s; the safety "
+            "filter then keeps them from coming closer",
+            file=sys.stderr,
+        )
+    obst = sc.obstacles_array()
+    if len(obst):
+        edge = np.linalg.norm(c[:, None, :] - obst[None, :, :2], axis=-1) - obst[None, :, 2]
+        need = 0.5 * radius
+        f, o = np.unravel_index(int(np.argmin(edge)), edge.shape)
+        if edge[f, o] < need:
+            print(
+                f"note: {source}: {names[int(f)]} starts {edge[f, o]:.3f} m from obstacles[{o}]'s "
+                f"edge, inside the clearance of half the safety radius ({need:g} m): the run "
+                "warns of it at 0 s",
+                file=sys.stderr,
+            )
 
 
 def _note_duration(sc: Scenario, source: str) -> None:
