@@ -74,3 +74,37 @@ def test_known_input_delay_is_compensated():
     # Measured: 0.24 uncompensated; 7e-15 when the MPC predicts through the delay.
     assert tails[0] > 0.1
     assert tails[1] < 1e-9
+
+
+def test_a_team_table_shows_the_closest_obstacle_edge_and_says_what_its_columns_hold():
+    from formation_mpc.apps.robustness import _table
+
+    def row(case, sep, clear):
+        return {
+            "case": case,
+            "status": "completed",
+            "rms_l": 0.07,
+            "rms_psi": 0.1,
+            "last10_l": 0.05,
+            "last10_psi": 0.02,
+            "settling_time": None,
+            "within_limits": True,
+            "fallbacks": 0,
+            "min_separation": sep,
+            "min_clearance": clear,
+            "safety_radius": 0.3,
+            "warnings": ["obstacle"] if clear < 0.15 else [],
+        }
+
+    # the delayed case broke the clearance (0.146 m < 0.15 m), which the table used to hide
+    text = _table(
+        "t", "mpc", 0, [row("clean", 0.437, 0.193), row("input delay 1 step", 0.431, 0.146)]
+    )
+    header = next(line for line in text.splitlines() if line.startswith("| case"))
+    assert header.endswith("| closest robots (m) | closest obstacle edge (m) |")
+    assert "| 0.431 | 0.146 |" in text
+    assert "pool every distance (an l-l link's two included)" in text
+    assert "(safety radius 0.3 m)" in text and "(clearance 0.15 m)" in text
+    # without obstacles, no such column
+    plain = _table("t", "mpc", 0, [{**row("clean", 0.5, 0.2), "min_clearance": None}])
+    assert "closest obstacle edge" not in plain

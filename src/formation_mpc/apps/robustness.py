@@ -103,12 +103,16 @@ def _summary(res: SimResult) -> dict[str, Any]:
         "within_limits": all(f["commands"]["within_limits"] for f in m["followers"].values()),
         "fallbacks": sum(m.get("fallbacks", {}).values()),
         "min_separation": _smallest(res.diagnostics.get("min_separation")),
+        "min_clearance": _smallest(res.diagnostics.get("min_clearance")),
+        "safety_radius": res.safety_radius,
+        "warnings": sorted({w["kind"] for w in m.get("warnings", ())}),
     }
 
 
 def _smallest(column: list[Any] | None) -> float | None:
-    """The smallest number of a diagnostics column, or None without one."""
+    """The smallest finite number of a diagnostics column, or None without one."""
     values = [float(v) for v in column or [] if v != ""]
+    values = [v for v in values if np.isfinite(v)]  # no obstacle: inf
     return min(values) if values else None
 
 
@@ -219,11 +223,15 @@ def _table(
     if note:
         lines += [f"Note: {note}.", ""]
     team = any(r.get("min_separation") is not None for r in rows)
+    edges = any(r.get("min_clearance") is not None for r in rows)
     lines += [
         "| case | RMS l~ (m) | RMS psi~ (rad) | x clean (l, psi) | last 10 s max l~ (m) "
         "| last 10 s max psi~ (rad) | settling time (s) | fallbacks | in limits |"
-        + (" closest robots (m) |" if team else ""),
-        "|---|---|---|---|---|---|---|---|---|" + ("---|" if team else ""),
+        + (" closest robots (m) |" if team else "")
+        + (" closest obstacle edge (m) |" if edges else ""),
+        "|---|---|---|---|---|---|---|---|---|"
+        + ("---|" if team else "")
+        + ("---|" if edges else ""),
     ]
     for r in rows:
         ratio = (
@@ -236,12 +244,38 @@ def _table(
             f"| {r['case']} | {r['rms_l']:.4f} | {r['rms_psi']:.4f} | {ratio} "
             f"| {r['last10_l']:.4f} | {r['last10_psi']:.4f} | {settle} | {r['fallbacks']} "
             f"| {'yes' if r['within_limits'] else 'NO'} |"
-            + (f" {r['min_separation']:.3f} |" if team else "")
+            + (f" {_cell(r.get('min_separation'))} |" if team else "")
+            + (f" {_cell(r.get('min_clearance'))} |" if edges else "")
         )
     lines += [
         "",
         f"Errors are measured on the true poses. {SETTLING_RULE} With noise this may never "
         "happen: see the last-10-s columns.",
         "",
+        _columns_note(rows, team, edges),
+        "",
     ]
     return "\n".join(lines)
+
+
+def _cell(value: float | None) -> str:
+    return "-" if value is None else f"{value:.3f}"
+
+
+def _columns_note(rows: list[dict[str, Any]], team: bool, edges: bool) -> str:
+    """What each column holds (and, for a team, the limits its distances compare with)."""
+    text = (
+        "Columns: RMS l~ and psi~ pool every distance (an l-l link's two included) and every "
+        "bearing error of the formation over every step; x clean divides them by the first "
+        "row's; the last-10-s columns give the largest error of any of them over the last "
+        "10 s; fallbacks counts the commands that came from a fallback, over all robots; in "
+        "limits says whether every command was within the robot's limits."
+    )
+    radius = next((r.get("safety_radius") for r in rows if r.get("safety_radius")), None)
+    if team:
+        text += " Closest robots: the smallest distance between two robots' centres at a step"
+        text += f" (safety radius {radius:g} m)." if radius else "."
+    if edges:
+        text += " Closest obstacle edge: the smallest distance of a centre to an obstacle's edge"
+        text += f" (clearance {0.5 * radius:g} m)." if radius else " (inside: negative)."
+    return text + " robustness.json lists each case's warnings (kinds) as well."
