@@ -28,6 +28,16 @@ nobody tuned anything for, the held-out check of the defaults.
 
     python benchmarks/team_chatter_study.py [--rate-weight 0.1,0] [--start-factor 10]
     python benchmarks/team_chatter_study.py --random 24 --seed 1
+
+``--only NAME,...`` runs just the named teams, from the thirteen written by hand and the
+random draws of seeds 1 to 3 (24 each); ``--without obstacles`` or ``--without
+safety_radius`` runs them with that part of the scenario removed (the rest, and the
+defaults a team with avoidance gets, unchanged): which of the two a burst needs. Both
+``--without`` at once run the teams with no avoidance at all, as a user's team without
+``safety_radius`` or ``obstacles`` (the five shipped scenarios run as they are), and
+``--all-teams`` gives the overrides to such teams too.
+
+    python benchmarks/team_chatter_study.py --only random2-10-line9-line --without obstacles
 """
 
 from __future__ import annotations
@@ -170,16 +180,20 @@ def random_teams(k: int, seed: int) -> list[dict[str, Any]]:
     return teams
 
 
-def run_case(path: str, overrides: dict[str, Any]) -> dict[str, Any]:
-    """One clean run's chatter, settling and clearances."""
+def run_case(path: str, overrides: dict[str, Any], everywhere: bool = False) -> dict[str, Any]:
+    """One clean run's chatter, settling and clearances.
+
+    ``overrides`` apply to a team with avoidance, and with ``everywhere`` to any team.
+    """
     sc = load_scenario(path)
     has_avoidance = sc.safety_radius is not None or len(sc.obstacles_array()) > 0
-    ctrl = build_team_controller(sc, **(overrides if has_avoidance else {}))
+    ctrl = build_team_controller(sc, **(overrides if has_avoidance or everywhere else {}))
     res = simulate(sc, ctrl)
     s = _summary(res)
     m = compute_metrics(res)
     chatter = m.get("chatter", {})
     clear = [float(v) for v in res.diagnostics.get("min_clearance", []) if v != ""]
+    clear = [v for v in clear if np.isfinite(v)]  # no obstacle: inf
     return {
         # Where the feasibility check says the slots need more than the robots can do (the
         # issue then asks for recovery within 15 s of the warned interval, not settling).
@@ -209,13 +223,30 @@ def main() -> None:
     parser.add_argument("--start-factor", type=float, help="for every team with avoidance")
     parser.add_argument("--max-iterations", type=int, help="for every team with avoidance")
     parser.add_argument(
+        "--all-teams",
+        action="store_true",
+        help="the three overrides above for teams without avoidance too",
+    )
+    parser.add_argument(
         "--random", type=int, default=0, metavar="K", help="run K random teams instead"
     )
     parser.add_argument("--seed", type=int, default=0, help="of the random teams")
     parser.add_argument(
+        "--only", help="comma-separated team names (hand-written, or random of seeds 1-3)"
+    )
+    parser.add_argument(
+        "--without",
+        choices=("obstacles", "safety_radius"),
+        action="append",
+        default=[],
+        help="remove this part of every team run (may be given twice)",
+    )
+    parser.add_argument(
         "--out", help="default results/team_chatter.json (random: team_chatter_random<S>.json)"
     )
     args = parser.parse_args()
+    if args.out is None and (args.only or args.without):
+        parser.error("--only and --without need --out (not to overwrite the study's results)")
     if args.out is None:
         name = f"team_chatter_random{args.seed}.json" if args.random else "team_chatter.json"
         args.out = str(RESULTS / name)
@@ -226,15 +257,28 @@ def main() -> None:
         overrides["start_factor"] = args.start_factor
     if args.max_iterations is not None:
         overrides["max_iterations"] = args.max_iterations
+    if args.only:
+        wanted = args.only.split(",")
+        known = {d["name"]: d for d in user_teams()}
+        for seed in (1, 2, 3):
+            known.update({d["name"]: d for d in random_teams(24, seed)})
+        unknown = [n for n in wanted if n not in known]
+        if unknown:
+            parser.error(f"--only: no team named {', '.join(unknown)}")
+        docs = [known[n] for n in wanted]
+    else:
+        docs = random_teams(args.random, args.seed) if args.random else user_teams()
+    if args.without:
+        docs = [{k: v for k, v in d.items() if k not in args.without} for d in docs]
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
-        paths = [] if args.random else [(name, name) for name in SHIPPED]
-        for doc in random_teams(args.random, args.seed) if args.random else user_teams():
+        paths = [] if args.random or args.only else [(name, name) for name in SHIPPED]
+        for doc in docs:
             path = Path(tmp) / f"{doc['name']}.yaml"
             path.write_text(yaml.safe_dump(doc))
             paths.append((doc["name"], str(path)))
         for name, path in paths:
-            row = {"case": name, **run_case(path, overrides)}
+            row = {"case": name, **run_case(path, overrides, args.all_teams)}
             rows.append(row)
             print(json.dumps(row), flush=True)
     chatty = [r["case"] for r in rows if (r["chatter_max"] or 0) > 1.0]
@@ -249,7 +293,14 @@ def main() -> None:
         "warned_recovered": [r["case"] for r in rows if r["recovered"] is True],
     }
     print(json.dumps(summary))
-    out = {"machine": machine_info(), "overrides": overrides, "summary": summary, "rows": rows}
+    out = {
+        "machine": machine_info(),
+        "overrides": overrides,
+        "without": args.without,
+        "all_teams": args.all_teams,
+        "summary": summary,
+        "rows": rows,
+    }
     write_json(Path(args.out), out)
 
 
