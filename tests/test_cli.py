@@ -501,3 +501,38 @@ def test_starts_inside_the_safety_radius_or_an_obstacles_clearance_are_noted(tmp
     path.write_text(yaml.safe_dump(doc))
     assert main(["validate", str(path)]) == 0
     assert "note:" not in capsys.readouterr().err
+
+
+def test_an_interrupt_while_the_command_line_loads_exits_130_without_a_traceback(
+    monkeypatch, capsys
+):
+    import builtins
+
+    from formation_mpc import _entry
+
+    real = builtins.__import__
+
+    def interrupted(name, *args, **kwargs):
+        # as a Ctrl-C in the second it takes to import CasADi and SciPy
+        if name == "formation_mpc.cli":
+            raise KeyboardInterrupt
+        return real(name, *args, **kwargs)
+
+    monkeypatch.setattr(builtins, "__import__", interrupted)
+    assert _entry.main() == 130
+    assert capsys.readouterr().err == "interrupted: stopped while starting up; nothing written\n"
+
+
+def test_the_package_imports_its_public_names_on_first_use():
+    import subprocess
+    import sys
+
+    code = (
+        "import sys, formation_mpc as f; light = 'casadi' not in sys.modules; "
+        "from formation_mpc import FormationMPC, load_scenario; "
+        "print(light, FormationMPC.__module__, set(f.__all__) <= set(dir(f)))"
+    )
+    out = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, timeout=120, check=True
+    ).stdout.split()
+    assert out == ["True", "formation_mpc.mpc.controller", "True"], out

@@ -1,5 +1,5 @@
 """``python -m formation_mpc``: the command line (see :mod:`formation_mpc.cli`)."""
 
-from formation_mpc.cli import main
+from formation_mpc._entry import main
 
 raise SystemExit(main())

@@ -71,6 +71,8 @@ from formation_mpc.sim.loop import run_steps
 __all__ = ["main"]
 
 EXIT_OK, EXIT_FAILED, EXIT_USAGE, EXIT_INTERRUPTED = 0, 1, 2, 130
+#: What a Ctrl-C before the command has started says.
+STARTUP_INTERRUPTED = "interrupted: stopped while starting up; nothing written"
 
 
 def _load(ref: str) -> Scenario:
@@ -585,8 +587,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     Run as the program (``argv`` None), an interrupted command ignores further signals
     while it exits, so a second Ctrl-C cannot turn the exit into a traceback.
     """
-    parser = build_parser()
-    args = parser.parse_args(argv)
+    try:  # the optional commands' parsers import their libraries (Dask, SciPy's stats)
+        parser = build_parser()
+        args = parser.parse_args(argv)
+    except KeyboardInterrupt:
+        print(STARTUP_INTERRUPTED, file=sys.stderr)
+        return EXIT_INTERRUPTED
     logging.basicConfig(level=logging.INFO, format="%(message)s", stream=sys.stderr)
     if args.debug:  # and the details the library logs (a failed QP's inputs, ...)
         logging.getLogger("formation_mpc").setLevel(logging.DEBUG)
