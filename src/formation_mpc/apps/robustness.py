@@ -102,6 +102,8 @@ def _summary(res: SimResult) -> dict[str, Any]:
         "settling_time": None if any(s is None for s in settle) else max(settle),
         "within_limits": all(f["commands"]["within_limits"] for f in m["followers"].values()),
         "fallbacks": sum(m.get("fallbacks", {}).values()),
+        # a team's columns (one robot alone: no pair, "-")
+        "team": "min_separation" in res.diagnostics,
         "min_separation": _smallest(res.diagnostics.get("min_separation")),
         "min_clearance": _smallest(res.diagnostics.get("min_clearance")),
         "safety_radius": res.safety_radius,
@@ -222,7 +224,7 @@ def _table(
         lines += [f"**Interrupted** ({stopped}): the table lists the cases that finished.", ""]
     if note:
         lines += [f"Note: {note}.", ""]
-    team = any(r.get("min_separation") is not None for r in rows)
+    team = any(r.get("team", r.get("min_separation") is not None) for r in rows)
     edges = any(r.get("min_clearance") is not None for r in rows)
     lines += [
         "| case | RMS l~ (m) | RMS psi~ (rad) | x clean (l, psi) | last 10 s max l~ (m) "
