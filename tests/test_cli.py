@@ -536,3 +536,10 @@ def test_the_package_imports_its_public_names_on_first_use():
         [sys.executable, "-c", code], capture_output=True, text=True, timeout=120, check=True
     ).stdout.split()
     assert out == ["True", "formation_mpc.mpc.controller", "True"], out
+
+
+def test_the_package_lazy_names_are_its_all():
+    import formation_mpc
+
+    # __all__ is written out (for linters and readers); every name in it is importable lazily
+    assert sorted(formation_mpc.__all__) == sorted(formation_mpc._WHERE)

@@ -60,7 +60,28 @@ _WHERE = {
     "simulate": "formation_mpc.scenarios.simulation",
 }
 
-__all__ = sorted(_WHERE, key=lambda n: (n[0].islower(), n))
+__all__ = [
+    "ConfigurationError",
+    "ExternalToolError",
+    "FeedbackLinearization",
+    "FormationMPC",
+    "FormationMPCError",
+    "LLModel",
+    "LPsiModel",
+    "LeaderError",
+    "MPCSettings",
+    "MissingExtraError",
+    "OutputError",
+    "ResultsError",
+    "RobotSpec",
+    "ScenarioError",
+    "SingularGeometryError",
+    "SolverError",
+    "StepInfo",
+    "UsageError",
+    "load_scenario",
+    "simulate",
+]
 
 
 def __getattr__(name: str) -> Any:

@@ -53,7 +53,6 @@ class Controller(Protocol):
         ...
 
 
-
 def run_steps(duration: float, step: float) -> int:
     """Control steps a run of ``duration`` takes at ``step``: the nearest whole number.
 
@@ -61,6 +60,7 @@ def run_steps(duration: float, step: float) -> int:
     floating-point error does not decide it (``0.7 / 0.2`` is 3.4999...).
     """
     return math.floor(duration / step + 0.5 + 1e-9)
+
 
 def _diag_row(info: Any) -> dict[str, Any]:
     """A step's diagnostics as scalar columns (``info.as_row()``, or a mapping's scalars)."""
