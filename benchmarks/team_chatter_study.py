@@ -1,4 +1,4 @@
-"""Chatter and settling of teams with collision avoidance under the present defaults.
+"""Chatter and settling of teams (with avoidance, unless told) under the present defaults.
 
 The eighteen clean runs behind README's "Smooth commands" and ``docs/settings.md``
 (``rate_weight``, ``start_factor``): the five shipped team scenarios, and thirteen teams
@@ -32,7 +32,7 @@ nobody tuned anything for, the held-out check of the defaults.
 ``--only NAME,...`` runs just the named teams, from the thirteen written by hand and the
 random draws of seeds 1 to 3 (24 each); ``--without obstacles`` or ``--without
 safety_radius`` runs them with that part of the scenario removed (the rest, and the
-defaults a team with avoidance gets, unchanged): which of the two a burst needs. Both
+teams' defaults, unchanged): which of the two a burst needs. Both
 ``--without`` at once run the teams with no avoidance at all, as a user's team without
 ``safety_radius`` or ``obstacles`` (the five shipped scenarios run as they are), and
 ``--all-teams`` gives the overrides to such teams too.

@@ -543,3 +543,46 @@ def test_the_package_lazy_names_are_its_all():
 
     # __all__ is written out (for linters and readers); every name in it is importable lazily
     assert sorted(formation_mpc.__all__) == sorted(formation_mpc._WHERE)
+
+
+def test_validate_with_debug_still_checks_every_file(tmp_path, capsys):
+    # --debug re-raised at the first refused file, so the files after it went unchecked
+    bad = tmp_path / "bad.yaml"
+    doc = yaml.safe_load((ROOT / "src/formation_mpc/scenarios/data/paper-fig2.yaml").read_text())
+    bad.write_text(yaml.safe_dump({**doc, "duration": -1.0}))
+    assert main(["--debug", "validate", str(bad), "paper-fig3"]) == 2
+    captured = capsys.readouterr()
+    assert "Traceback (most recent call last)" in captured.err
+    assert f"error: {bad}: duration:" in captured.err
+    assert captured.out.startswith("paper-fig3: ok (paper-fig3, model ")
+
+
+def test_a_duration_of_1e308_is_refused_not_an_internal_error(tmp_path, capsys):
+    doc = yaml.safe_load((ROOT / "src/formation_mpc/scenarios/data/paper-fig2.yaml").read_text())
+    path = tmp_path / "long.yaml"
+    path.write_text(yaml.safe_dump({**doc, "duration": 1e308}))
+    assert main(["validate", str(path)]) == 2
+    err = capsys.readouterr().err
+    assert "duration / mpc.step = inf control steps; at most 1000000" in err, err
+    assert "internal error" not in err
+
+
+def test_the_summary_line_names_a_teams_closest_robots_and_obstacle_edge():
+    from formation_mpc.apps.run import summary_line
+
+    metrics = {
+        "scenario": "t",
+        "controller": "team-mpc",
+        "status": "completed",
+        "followers": {},
+        "closest": {
+            "robots": {"distance": 0.3719, "time": 21.8, "pair": ["f1", "f3"]},
+            "obstacle": {"distance": 0.1848, "time": 25.8, "robot": "f5", "obstacle": 0},
+        },
+    }
+    line = summary_line(metrics)
+    assert "closest robots 0.372 m (f1-f3), obstacle edge 0.185 m (f5)" in line, line
+    metrics["closest"] = {"robots": {"distance": 0.5, "pair": None}, "obstacle": None}
+    assert "closest robots 0.500 m;" in summary_line(metrics) + ";"
+    del metrics["closest"]  # a paper model's run
+    assert "closest" not in summary_line(metrics)

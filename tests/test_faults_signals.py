@@ -302,3 +302,13 @@ def test_a_signal_at_any_moment_of_a_fast_loop_keeps_a_readable_run(delay, tmp_p
     _complete_and_interrupted(out)
     run = load_result(out)
     assert run.status == "interrupted" and len(run.times) == len(run.commands) + 1
+
+
+def test_a_third_signal_is_named_too():
+    from formation_mpc.sim.log import RunLog
+
+    # the third signal raises KeyboardInterrupt("SIGTERM x3"): still SIGTERM, not "the user"
+    for text, by in (("SIGTERM x3", "SIGTERM"), ("SIGINT", "the user (SIGINT)"), ("", "the user")):
+        log = RunLog(0.2)
+        log.stopped(KeyboardInterrupt(text), 1.0)
+        assert log.reason == f"interrupted by {by} at t = 1.000 s"

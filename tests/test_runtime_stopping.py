@@ -189,6 +189,13 @@ def test_faults_out_of_the_run_or_a_restart_without_a_kill_are_refused():
     scenario = load_scenario("team-wedge-10").replace({"pattern.n": 3, "duration": 5.0})
     with pytest.raises(ConfigurationError, match=r"--kill: f1@100 is not within the run"):
         launch(scenario, Path("unused"), kills=[Fault("f1", 100.0)])
+    # the run's end is its whole steps: 0.65 s at 0.2 s steps ends at 0.6 s, so a kill at
+    # 0.62 s would never come (it was accepted against the duration)
+    short = scenario.replace({"duration": 0.65})
+    with pytest.raises(
+        ConfigurationError, match=r"f1@0.62 is not within the run \(it ends at 0.6 s"
+    ):
+        launch(short, Path("unused"), kills=[Fault("f1", 0.62)])
     with pytest.raises(ConfigurationError, match=r"--restart: f2@1: its node is not killed"):
         launch(scenario, Path("unused"), kills=[Fault("f2", 2.0)], restarts=[Fault("f2", 1.0)])
     with pytest.raises(ConfigurationError, match=r"--restart: f2@3"):

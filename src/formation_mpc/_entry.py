@@ -9,13 +9,16 @@ from __future__ import annotations
 
 import sys
 
+#: What a Ctrl-C before the command has started says.
+STARTUP_INTERRUPTED = "interrupted: stopped while starting up; nothing written"
+
 
 def main() -> int:
     """Load :mod:`formation_mpc.cli` and run it; 130 if interrupted while loading."""
     try:
         from formation_mpc.cli import main as cli_main
     except KeyboardInterrupt:
-        print("interrupted: stopped while starting up; nothing written", file=sys.stderr)
+        print(STARTUP_INTERRUPTED, file=sys.stderr)
         return 130
     try:
         return cli_main()

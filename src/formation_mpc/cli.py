@@ -39,6 +39,7 @@ import numpy as np
 import yaml
 
 from formation_mpc import __version__
+from formation_mpc._entry import STARTUP_INTERRUPTED
 from formation_mpc.apps.paper import reproduce_paper
 from formation_mpc.apps.robustness import disturbances_note, robustness_table
 from formation_mpc.apps.run import (
@@ -71,8 +72,6 @@ from formation_mpc.sim.loop import run_steps
 __all__ = ["main"]
 
 EXIT_OK, EXIT_FAILED, EXIT_USAGE, EXIT_INTERRUPTED = 0, 1, 2, 130
-#: What a Ctrl-C before the command has started says.
-STARTUP_INTERRUPTED = "interrupted: stopped while starting up; nothing written"
 
 
 def _load(ref: str) -> Scenario:
@@ -156,11 +155,11 @@ def _note_duration(sc: Scenario, source: str) -> None:
     """A duration that is not a whole number of control steps: say how long the run is."""
     ratio = sc.duration / sc.mpc.step
     steps = run_steps(sc.duration, sc.mpc.step)
-    if abs(ratio - steps) > 1e-6 * max(1.0, ratio):
+    if abs(ratio - steps) > 1e-6:
         print(
-            f"note: {source}: duration: {sc.duration:g} s is {ratio:.6g} steps of "
-            f"{sc.mpc.step:g} s; the run takes the nearest whole number, {steps} "
-            f"({round(steps * sc.mpc.step, 9):g} s; a half step rounds up)",
+            f"note: {source}: duration: {sc.duration!r} s is {ratio:.12g} steps of "
+            f"{sc.mpc.step!r} s; the run takes the nearest whole number, {steps} "
+            f"({round(steps * sc.mpc.step, 9)!r} s; a half step rounds up)",
             file=sys.stderr,
         )
 
@@ -235,8 +234,9 @@ def _cmd_validate(args: argparse.Namespace) -> int:
         try:
             sc = _load(ref)
         except (ScenarioError, ConfigurationError, FileNotFoundError, ValueError) as exc:
-            if args.debug or len(args.scenarios) == 1:
+            if len(args.scenarios) == 1:
                 raise
+            _traceback_if(args.debug)  # and the next file is checked still
             for line in _error_lines(exc):
                 print(line, file=sys.stderr)
             refused = True
@@ -634,9 +634,9 @@ def _dispatch(args: argparse.Namespace) -> int:
         return code
     except Exception as exc:
         _traceback_if(args.debug)
+        hint = "" if args.debug else "; rerun with --debug for the traceback"
         print(
-            f"error: internal error ({type(exc).__name__}: {_short(str(exc))}); "
-            "rerun with --debug for the traceback",
+            f"error: internal error ({type(exc).__name__}: {_short(str(exc))}){hint}",
             file=sys.stderr,
         )
         return EXIT_FAILED

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+import traceback
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -260,14 +261,14 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
             batch_size=args.batch_size,
         )
     except StudyError as exc:
-        if getattr(args, "debug", False):
-            raise
+        if getattr(args, "debug", False):  # the traceback too; the status stays 2
+            traceback.print_exc(file=sys.stderr)
         for line in str(exc).splitlines():
             print(f"error: {line}", file=sys.stderr)
         return EXIT_USAGE
     except ResultsError as exc:
         if getattr(args, "debug", False):
-            raise
+            traceback.print_exc(file=sys.stderr)
         print(f"error: {exc}", file=sys.stderr)
         return EXIT_USAGE
     except MissingSweepExtraError as exc:

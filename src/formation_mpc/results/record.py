@@ -2,7 +2,8 @@
 
 ``trajectory.csv`` has one row per control step ``k`` at ``t = k * step``: the leader, then
 each follower (pose at ``t`` and the command applied over ``[t, t + step)``), then the
-formation states, then the controller's diagnostics. The last row, at ``t = duration``,
+formation states, then the controller's diagnostics. The last row, at the end of the run's
+whole steps (``t = duration`` on the step grid; see :func:`formation_mpc.sim.loop.run_steps`),
 holds the final poses and leaves the command and diagnostic cells empty.
 """
 

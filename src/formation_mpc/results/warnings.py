@@ -59,6 +59,7 @@ __all__ = [
     "SATURATION_AFTER",
     "SATURATION_HOLD",
     "TERMINAL_SHARE",
+    "closest_approach",
     "closest_pair",
     "fallback_counts",
     "rate_text",
@@ -206,7 +207,7 @@ def closest_approach(result: SimResult) -> dict[str, Any] | None:
         k = int(np.nanargmin(sep))
         robots: dict[str, Any] = {
             "distance": float(sep[k]),
-            "time": _time(result, k),
+            "time": round(_time(result, k), 9),
             "pair": None,
             "safety_radius": result.safety_radius,
         }
@@ -223,7 +224,7 @@ def closest_approach(result: SimResult) -> dict[str, Any] | None:
         f, o = np.unravel_index(int(np.argmin(gap)), gap.shape)
         out["obstacle"] = {
             "distance": float(clear[k]),
-            "time": _time(result, k),
+            "time": round(_time(result, k), 9),
             "robot": names[int(f)],
             "obstacle": int(o),
             "clearance": result.obstacle_clearance,

@@ -47,6 +47,7 @@ from formation_mpc.runtime.options import (
     restart_token,
 )
 from formation_mpc.scenarios.building import build_controller, build_team_controller
+from formation_mpc.sim.loop import run_steps
 
 if TYPE_CHECKING:  # zenoh is an extra: it is imported where a launch runs
     from formation_mpc.runtime.transport import Transport
@@ -256,7 +257,8 @@ def _check_faults(scenario: Any, kills: list[Fault], restarts: list[Fault]) -> d
     killed (again) before it.
     """
     node_of = {r: n for n, robots in controller_nodes(scenario).items() for r in robots}
-    duration = float(scenario.duration)
+    # the run's end: its whole steps (0.7 s at 0.2 s steps runs to 0.8 s)
+    duration = round(run_steps(float(scenario.duration), scenario.mpc.step) * scenario.mpc.step, 9)
     for option, faults in (("--kill", kills), ("--restart", restarts)):
         for fault in faults:
             if fault.robot not in node_of:
@@ -267,7 +269,7 @@ def _check_faults(scenario: Any, kills: list[Fault], restarts: list[Fault]) -> d
             if fault.t >= duration:
                 raise ConfigurationError(
                     option,
-                    f"{fault.robot}@{fault.t:g} is not within the run (duration {duration:g} s)",
+                    f"{fault.robot}@{fault.t:g} is not within the run (it ends at {duration:g} s)",
                 )
     for restart in restarts:
         node = node_of[restart.robot]

@@ -14,7 +14,7 @@ from formation_mpc.sim.channels import (
 )
 from formation_mpc.sim.disturbances import Disturbances
 from formation_mpc.sim.log import RunLog
-from formation_mpc.sim.loop import Controller, Probe, closed_loop, run_closed_loop
+from formation_mpc.sim.loop import Controller, Probe, closed_loop, run_closed_loop, run_steps
 from formation_mpc.sim.measure import FormationMeasure, formation_states, paper_links
 from formation_mpc.sim.team import Proximity, min_clearance, min_separation, simulate_team
 
@@ -39,5 +39,6 @@ __all__ = [
     "min_separation",
     "paper_links",
     "run_closed_loop",
+    "run_steps",
     "simulate_team",
 ]

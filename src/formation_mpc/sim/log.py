@@ -48,7 +48,9 @@ class RunLog:
         """Record why the run stopped early."""
         if isinstance(exc, KeyboardInterrupt):
             # raised with the signal's name by the stop requests (Ctrl-C is SIGINT)
-            by = {"SIGINT": "the user (SIGINT)", "SIGTERM": "SIGTERM"}.get(str(exc), "the user")
+            # (a third signal's reads "SIGTERM x3")
+            name = str(exc).split(" ")[0]
+            by = {"SIGINT": "the user (SIGINT)", "SIGTERM": "SIGTERM"}.get(name, "the user")
             self.status, self.reason = "interrupted", f"interrupted by {by} at t = {t:.3f} s"
         else:
             self.status = "failed"

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import copy
 import math
+import sys
 from collections.abc import Callable
 from typing import Any, Protocol
 
@@ -59,7 +60,10 @@ def run_steps(duration: float, step: float) -> int:
     A half step rounds up (``0.7`` s at ``0.2`` s steps runs 4), and the quotient's
     floating-point error does not decide it (``0.7 / 0.2`` is 3.4999...).
     """
-    return math.floor(duration / step + 0.5 + 1e-9)
+    ratio = duration / step
+    if not math.isfinite(ratio):  # a length the checks refuse: no steps, not an error here
+        return 0 if ratio != ratio or ratio < 0 else sys.maxsize
+    return math.floor(ratio + 0.5 + 1e-9)
 
 
 def _diag_row(info: Any) -> dict[str, Any]:
