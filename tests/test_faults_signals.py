@@ -312,3 +312,25 @@ def test_a_third_signal_is_named_too():
         log = RunLog(0.2)
         log.stopped(KeyboardInterrupt(text), 1.0)
         assert log.reason == f"interrupted by {by} at t = 1.000 s"
+
+
+def test_a_stop_that_lands_while_the_record_is_built_keeps_the_run(monkeypatch):
+    # A launch's plant raises a first signal where it lands; one arriving as the loop ended
+    # escaped from building the record, and the whole run was lost.
+    from formation_mpc.scenarios import load_scenario
+    from formation_mpc.scenarios.simulation import simulate
+    from formation_mpc.sim import loop
+
+    real = loop.record_run
+    calls = []
+
+    def interrupted_once(*args, **kwargs):
+        calls.append(1)
+        if len(calls) == 1:
+            raise KeyboardInterrupt("SIGTERM")
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(loop, "record_run", interrupted_once)
+    sc = load_scenario("paper-fig2").replace({"duration": 1.0})
+    res = simulate(sc, "fl")
+    assert len(calls) == 2 and res.status == "completed" and len(res.commands) == 5

@@ -206,3 +206,21 @@ def test_faults_out_of_the_run_or_a_restart_without_a_kill_are_refused():
             restarts=[Fault("f2", 2.0), Fault("f2", 3.0)],
         )
     assert not Path("unused").exists()
+
+
+@pytest.mark.parametrize(
+    ("options", "field"),
+    [(NodeOptions(domain_id=-1), "--domain-id"), (NodeOptions(namespace="x y"), "--namespace")],
+)
+def test_a_bad_domain_id_or_namespace_is_refused_before_old_results_are_cleared(
+    tmp_path, options, field
+):
+    # They were refused only once the folder's previous run had been deleted.
+    out = tmp_path / "old"
+    out.mkdir()
+    (out / "metrics.json").write_text("{}")
+    scenario = load_scenario("team-paper-fig2")
+    with pytest.raises(ConfigurationError) as info:
+        launch(scenario, out, options)
+    assert info.value.field == field
+    assert sorted(p.name for p in out.iterdir()) == ["metrics.json"]

@@ -346,7 +346,12 @@ class PlantNode:
                 missing = sorted(set(wanted) - presence.alive())
                 raise TimeoutError(f"nodes did not come up: {', '.join(missing)}")
             t0 = time.monotonic()
-            result = simulate(self.scenario, remote)
+
+            def after(k: int, n: int) -> None:
+                if k >= n:  # the last step is done: a signal now waits for the handover
+                    stops.raising = False
+
+            result = simulate(self.scenario, remote, progress=after)
             stops.raising = False  # from here on a signal waits for the handover
             stats["wall_s"] = time.monotonic() - t0
             remote.applied = result.commands[-1] if len(result.commands) else remote.applied

@@ -141,18 +141,27 @@ def run_closed_loop(
                 progress(k + 1, n_steps)
     except (KeyboardInterrupt, Exception) as exc:  # a stopped run keeps what it computed
         log.stopped(exc, k * step)
-    return record_run(
-        formation,
-        log,
-        plant.poses,
-        leader=leader,
-        robot=robot,
-        controller=controller.name,
-        name=name,
-        stage_weights=stage_weights,
-        obstacles=obstacles,
-        safety_radius=safety_radius,
-    )
+
+    def build() -> SimResult:
+        return record_run(
+            formation,
+            log,
+            plant.poses,
+            leader=leader,
+            robot=robot,
+            controller=controller.name,
+            name=name,
+            stage_weights=stage_weights,
+            obstacles=obstacles,
+            safety_radius=safety_radius,
+        )
+
+    try:
+        return build()
+    except KeyboardInterrupt:
+        # A stop that raises where it lands (a launch's plant) came as the loop ended: the
+        # steps are all in the log, which building the record does not change; build it again.
+        return build()
 
 
 def record_run(
