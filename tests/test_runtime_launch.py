@@ -393,3 +393,14 @@ def test_the_command_line_parsers():
     assert parser.parse_args(["launch", "paper-fig2", "--no-plot"]).no_plot
     args = parser.parse_args(["node", "--robot", "f2", "team-wedge-10", "--connect", "tcp/h:7447"])
     assert (args.robot, args.connect) == ("f2", ["tcp/h:7447"])
+
+
+def test_a_node_refuses_a_scenario_that_a_launch_refuses(tmp_path, capsys):
+    from formation_mpc.cli import main
+
+    # it started and waited for a plant that no launch of this scenario would start
+    path = tmp_path / "lossy.yaml"
+    doc = load_scenario("team-wedge-10").replace({"disturbances.plan_loss": 0.2}).to_yaml()
+    path.write_text(doc)
+    assert main(["node", "--robot", "f1", str(path)]) == 2
+    assert "plan_loss" in capsys.readouterr().err

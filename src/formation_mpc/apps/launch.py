@@ -171,8 +171,10 @@ def cmd_node(args: argparse.Namespace) -> int:
     """``formation-mpc node``: run one controller node until the plant ends."""
     import formation_mpc.runtime  # noqa: F401  (raises MissingExtraError naming the extra)
     from formation_mpc.runtime.node import run_node
+    from formation_mpc.runtime.plant_node import check_launchable
 
     scenario = load_scenario(args.scenario)
+    check_launchable(scenario)  # what a launch refuses, a node joined to one refuses too
     stats = run_node("controller", scenario, _options(args, args.stats), robot=args.robot)
     print(f"node {args.robot}: {stats['steps']} steps", file=sys.stderr)
     return EXIT_OK
