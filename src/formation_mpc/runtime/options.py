@@ -95,11 +95,17 @@ class NodeOptions:
 
     def __post_init__(self) -> None:
         if self.clock not in CLOCKS:
-            raise ConfigurationError("clock", f"one of {', '.join(CLOCKS)}, got {self.clock!r}")
+            raise ConfigurationError("--clock", f"one of {', '.join(CLOCKS)}, got {self.clock!r}")
         if not self.rate > 0.0 or self.rate == float("inf"):
-            raise ConfigurationError("rate", f"must be a positive number, got {self.rate!r}")
-        if not self.wait_s > 0.0 or not self.startup_s > 0.0:
-            raise ConfigurationError("wait_s", "waits must be positive")
+            raise ConfigurationError("--rate", f"must be a positive number, got {self.rate!r}")
+        if not self.wait_s > 0.0:
+            raise ConfigurationError(
+                "--wait", f"must be a positive number of s, got {self.wait_s!r}"
+            )
+        if not self.startup_s > 0.0:
+            raise ConfigurationError(
+                "startup_s", f"must be a positive number of s, got {self.startup_s!r}"
+            )
         if not 0.0 <= self.drop < 1.0:
             raise ConfigurationError(
                 "--drop", f"must be a probability in [0, 1), got {self.drop!r}"
