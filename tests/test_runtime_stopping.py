@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import os
+import select
 import signal
 import socket
 import subprocess
@@ -224,3 +225,25 @@ def test_a_bad_domain_id_or_namespace_is_refused_before_old_results_are_cleared(
         launch(scenario, out, options)
     assert info.value.field == field
     assert sorted(p.name for p in out.iterdir()) == ["metrics.json"]
+
+
+def test_a_node_waiting_for_a_plant_says_so_and_a_signal_ends_it_with_130(tmp_path):
+    # It waited in silence, and a SIGTERM ended it with 0 ("node f1: 0 steps").
+    cmd = [sys.executable, "-m", "formation_mpc", "node", "--robot", "j", "team-paper-fig2"]
+    cmd += ["--connect", f"tcp/127.0.0.1:{_free_port()}"]  # nothing listens there
+    proc = subprocess.Popen(cmd, stderr=subprocess.PIPE, text=True, cwd=tmp_path)
+    try:
+        assert proc.stderr is not None
+        ready, _, _ = select.select([proc.stderr], [], [], 60.0)  # bounded wait for its start
+        assert ready, "the node printed nothing in 60 s"
+        line = proc.stderr.readline()  # the first line, once it is up
+        assert line.startswith("node j: waiting up to "), line
+        time.sleep(1.0)
+        proc.send_signal(signal.SIGTERM)
+        _, err = proc.communicate(timeout=60)
+        assert proc.returncode == 130, err
+        assert "node j: stopped by a signal after 0 steps" in err
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait(timeout=10)

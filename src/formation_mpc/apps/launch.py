@@ -175,6 +175,16 @@ def cmd_node(args: argparse.Namespace) -> int:
 
     scenario = load_scenario(args.scenario)
     check_launchable(scenario)  # what a launch refuses, a node joined to one refuses too
-    stats = run_node("controller", scenario, _options(args, args.stats), robot=args.robot)
+    options = _options(args, args.stats)
+    print(
+        f"node {args.robot}: waiting up to {options.startup_s:g} s for the launch's plant",
+        file=sys.stderr,
+    )
+    stats = run_node("controller", scenario, options, robot=args.robot)
+    if stats.get("stopped"):
+        print(
+            f"node {args.robot}: stopped by a signal after {stats['steps']} steps", file=sys.stderr
+        )
+        return EXIT_INTERRUPTED
     print(f"node {args.robot}: {stats['steps']} steps", file=sys.stderr)
     return EXIT_OK

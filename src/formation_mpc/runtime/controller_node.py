@@ -147,6 +147,7 @@ class ControllerNode:
 
     def _request_stop(self) -> None:
         self._stop = True
+        self.stats["stopped"] = True  # by a signal, not by the plant's end
         self.mail.close()
 
     def _declare(self, net: Any) -> None:
