@@ -105,7 +105,7 @@ def test_interrupted_then_resumed_equals_uninterrupted(reference, tmp_path):
         if len(seen) == 2:
             raise KeyboardInterrupt
 
-    with pytest.raises(KeyboardInterrupt):
+    with pytest.raises(KeyboardInterrupt) as info:
         run_study(
             path,
             serial=True,
@@ -117,6 +117,8 @@ def test_interrupted_then_resumed_equals_uninterrupted(reference, tmp_path):
         )
     kept = read_rows(out / "table.parquet")
     assert len(kept) == 6  # the two finished batches, merged on the way out
+    # and the interrupt says so, for the closing line
+    assert str(info.value) == f"6 of {len(expected)} rows are in {out / 'table.parquet'}"
     resumed = run_study(path, serial=True, out=out, quiet=True, plot=False, batch_size=3)
     assert resumed.skipped == 6 and resumed.ran == len(expected) - 6
     assert comparable(read_rows(resumed.table)) == comparable(expected)
@@ -384,3 +386,17 @@ def test_an_existing_scheduler_is_used(reference, tmp_path):
     assert lines[0] == "small: 8 cells x mpc, fl, all valid"
     assert lines[1].startswith("dashboard: http")
     assert comparable(read_rows(summary.table)) == comparable(expected)
+
+
+def test_the_local_cluster_starts_its_workers_with_ctrl_c_ignored():
+    import signal
+
+    from formation_mpc.sweeps.engine import _sigint_ignored
+
+    # A Ctrl-C reaches the whole process group: the workers, started inside this block,
+    # keep SIGINT ignored (it stays so in a child) instead of printing tracebacks, and the
+    # command's own handler is back once they are up.
+    before = signal.getsignal(signal.SIGINT)
+    with _sigint_ignored():
+        assert signal.getsignal(signal.SIGINT) is signal.SIG_IGN
+    assert signal.getsignal(signal.SIGINT) is before

@@ -274,8 +274,9 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     except MissingSweepExtraError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return EXIT_USAGE
-    except KeyboardInterrupt:
-        print("interrupted: the finished batches are in the table; rerun to go on", file=sys.stderr)
+    except KeyboardInterrupt as exc:
+        kept = str(exc) or "the finished batches are in the table"
+        print(f"interrupted: {kept}; rerun to go on", file=sys.stderr)
         return EXIT_INTERRUPTED
     for line in summary.lines():
         print(line)

@@ -11,13 +11,16 @@ one compiled controller. Compiled CasADi functions never leave the process that 
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import importlib.util
 import json
 import logging
 import os
+import signal
+import threading
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -249,6 +252,19 @@ def run_dask(
             client.cancel(list(futures))
 
 
+@contextlib.contextmanager
+def _sigint_ignored() -> Iterator[None]:
+    """SIGINT ignored for the block (in the main thread; elsewhere nothing changes)."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
+
+
 class _client:
     """A Dask client on ``options.scheduler``, or on a local cluster it starts and stops."""
 
@@ -269,12 +285,16 @@ class _client:
             self._client = d.Client(opts.scheduler)
         else:
             n = opts.workers or os.cpu_count() or 1
-            self._cluster = d.LocalCluster(
-                n_workers=n,
-                threads_per_worker=1,
-                processes=True,
-                dashboard_address=":0",
-            )
+            # The worker processes start with Ctrl-C ignored (an ignored signal stays so in
+            # a child): a Ctrl-C reaches the whole process group, and this process stops the
+            # study and its cluster; in the workers it only printed tracebacks.
+            with _sigint_ignored():
+                self._cluster = d.LocalCluster(
+                    n_workers=n,
+                    threads_per_worker=1,
+                    processes=True,
+                    dashboard_address=":0",
+                )
             self._client = d.Client(self._cluster)
         return self._client
 

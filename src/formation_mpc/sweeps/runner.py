@@ -245,6 +245,7 @@ def run_prepared(
             on_batch(group, rows)
 
     report.start(len(prepared.keys), len(done))
+    interrupted = False
     try:
         if not groups:
             pass
@@ -252,9 +253,13 @@ def run_prepared(
             run_serial(groups, finished)
         else:
             run_dask(groups, finished, dask, echo=echo)
+    except KeyboardInterrupt:
+        interrupted = True
     finally:
         report.stop()
         run.table, run.rows = merge_table(out_dir, columns, keep=prepared.keys)
+    if interrupted:  # what was kept, for the closing line
+        raise KeyboardInterrupt(f"{run.rows} of {len(prepared.keys)} rows are in {run.table}")
     run.failed = sum(r["status"] != "completed" for r in read_rows(run.table))
     if csv:
         run.extra["csv"] = write_csv(run.table, out_dir / "table.csv")
