@@ -142,7 +142,12 @@ def cmd_launch(args: argparse.Namespace) -> int:
         draw_figure(out)
     print(f"wrote {out}/")
     if result.interrupted:
-        print(f"interrupted: {result.interrupted}; what ran is written", file=sys.stderr)
+        kept = (
+            "what ran is written"
+            if (out / "trajectory.csv").exists()
+            else "no step was recorded (nodes.json says what each node did)"
+        )
+        print(f"interrupted: {result.interrupted}; {kept}", file=sys.stderr)
         return EXIT_INTERRUPTED
     return EXIT_OK if result.status == "completed" else EXIT_FAILED
 
