@@ -227,17 +227,37 @@ def _draw_snapshot(
     )
 
 
+def _label_offset(
+    at: NDArray[np.float64], pts: NDArray[np.float64], size: float
+) -> NDArray[np.float64]:
+    """Where a snapshot's time label goes from the leader's dart at ``at``.
+
+    Outward from the paths' centre, as far as it takes (1.4 to 8 dart sizes) for the label's
+    anchor and the next dart size beyond it to keep half a dart size from every path point:
+    at a fixed 1.4 sizes a label could sit on a follower's path beside the leader's.
+    """
+    centre = 0.5 * (pts.min(axis=0) + pts.max(axis=0))
+    away = at - centre
+    norm = float(np.hypot(*away))
+    outward = away / norm if norm > 1e-9 else np.array([0.0, 1.0])
+    for r in np.arange(1.4, 8.0001, 0.3):
+        probes = at[None, :] + np.array([r, r + 1.0])[:, None] * size * outward[None, :]
+        gap = float(np.min(np.linalg.norm(pts[None, :, :] - probes[:, None, :], axis=-1)))
+        if gap >= 0.5 * size:
+            return np.asarray(r * size * outward, dtype=float)
+    return np.asarray(1.4 * size * outward, dtype=float)
+
+
 def _label_snapshots(ax: Axes, result: SimResult, samples: NDArray[np.int_], size: float) -> None:
-    """Write each snapshot's time beside the leader's dart (outward from the paths' centre)."""
+    """Write each snapshot's time beside the leader's dart, outward and clear of the paths."""
     from matplotlib.patheffects import withStroke
 
     pts = _all_points(result)
-    centre = 0.5 * (pts.min(axis=0) + pts.max(axis=0))
+    if len(pts) > 4000:  # enough to tell where the paths run
+        pts = pts[:: int(np.ceil(len(pts) / 4000))]
     for k in samples:
         at = np.asarray(result.leader_poses[int(k), :2], dtype=float)
-        away = at - centre
-        norm = float(np.hypot(*away))
-        offset = 1.4 * size * (away / norm if norm > 1e-9 else np.array([0.0, 1.0]))
+        offset = _label_offset(at, pts, size)
         ax.annotate(
             f"t = {fmt(result.times[int(k)])} s",
             xy=tuple(at),
