@@ -333,4 +333,20 @@ def test_a_stop_that_lands_while_the_record_is_built_keeps_the_run(monkeypatch):
     monkeypatch.setattr(loop, "record_run", interrupted_once)
     sc = load_scenario("paper-fig2").replace({"duration": 1.0})
     res = simulate(sc, "fl")
-    assert len(calls) == 2 and res.status == "completed" and len(res.commands) == 5
+    # every step kept, and the stop not swallowed: the run says it was interrupted
+    assert len(calls) == 2 and len(res.commands) == 5
+    assert res.status == "interrupted" and res.reason.startswith("interrupted by SIGTERM")
+
+
+def test_a_third_signal_while_the_record_is_built_still_stops_at_once(monkeypatch):
+    from formation_mpc.scenarios import load_scenario
+    from formation_mpc.scenarios.simulation import simulate
+    from formation_mpc.sim import loop
+
+    def forced(*args, **kwargs):
+        raise KeyboardInterrupt("SIGINT x3")
+
+    monkeypatch.setattr(loop, "record_run", forced)
+    sc = load_scenario("paper-fig2").replace({"duration": 0.4})
+    with pytest.raises(KeyboardInterrupt, match="SIGINT x3"):
+        simulate(sc, "fl")

@@ -210,21 +210,23 @@ def test_faults_out_of_the_run_or_a_restart_without_a_kill_are_refused():
 
 
 @pytest.mark.parametrize(
-    ("options", "field"),
-    [(NodeOptions(domain_id=-1), "--domain-id"), (NodeOptions(namespace="x y"), "--namespace")],
+    ("args", "field"),
+    [(["--domain-id", "-1"], "--domain-id"), (["--namespace", "x y"], "--namespace")],
 )
 def test_a_bad_domain_id_or_namespace_is_refused_before_old_results_are_cleared(
-    tmp_path, options, field
+    tmp_path, capsys, args, field
 ):
-    # They were refused only once the folder's previous run had been deleted.
+    # They were refused only once the folder's previous run had been deleted; the options
+    # check them now, for launch, node and every node process alike.
     out = tmp_path / "old"
     out.mkdir()
     (out / "metrics.json").write_text("{}")
-    scenario = load_scenario("team-paper-fig2")
-    with pytest.raises(ConfigurationError) as info:
-        launch(scenario, out, options)
-    assert info.value.field == field
+    assert main(["launch", "team-paper-fig2", "--out", str(out), *args]) == 2
+    assert capsys.readouterr().err.startswith(f"error: {field}: ")
     assert sorted(p.name for p in out.iterdir()) == ["metrics.json"]
+    with pytest.raises(ConfigurationError) as info:
+        NodeOptions(domain_id=-1) if field == "--domain-id" else NodeOptions(namespace="x y")
+    assert info.value.field == field
 
 
 def test_a_node_waiting_for_a_plant_says_so_and_a_signal_ends_it_with_130(tmp_path):
@@ -234,11 +236,16 @@ def test_a_node_waiting_for_a_plant_says_so_and_a_signal_ends_it_with_130(tmp_pa
     proc = subprocess.Popen(cmd, stderr=subprocess.PIPE, text=True, cwd=tmp_path)
     try:
         assert proc.stderr is not None
-        ready, _, _ = select.select([proc.stderr], [], [], 60.0)  # bounded wait for its start
-        assert ready, "the node printed nothing in 60 s"
-        line = proc.stderr.readline()  # the first line, once it is up
-        assert line.startswith("node j: waiting up to "), line
-        time.sleep(1.0)
+        deadline = time.monotonic() + 300.0  # a cold cache compiles the problem first
+        line = ""
+        while "waiting up to" not in line:
+            left = deadline - time.monotonic()
+            ready, _, _ = select.select([proc.stderr], [], [], max(left, 0.0))
+            assert ready, "the node did not say it waits within 300 s"
+            line = proc.stderr.readline()
+            assert line, "the node ended before it waited"
+        assert line.startswith("controller j ready (robots j); waiting up to 180 s"), line
+        time.sleep(0.5)
         proc.send_signal(signal.SIGTERM)
         _, err = proc.communicate(timeout=60)
         assert proc.returncode == 130, err

@@ -390,13 +390,41 @@ def test_an_existing_scheduler_is_used(reference, tmp_path):
 
 def test_the_local_cluster_starts_its_workers_with_ctrl_c_ignored():
     import signal
+    import types
 
-    from formation_mpc.sweeps.engine import _sigint_ignored
+    from formation_mpc.sweeps._worker import ControllerCachePlugin
+    from formation_mpc.sweeps.engine import DaskOptions, _client
 
-    # A Ctrl-C reaches the whole process group: the workers, started inside this block,
-    # keep SIGINT ignored (it stays so in a child) instead of printing tracebacks, and the
-    # command's own handler is back once they are up.
+    # A Ctrl-C reaches the whole process group: the workers are started with SIGINT
+    # ignored (it stays so in a child) instead of printing tracebacks, and the command's
+    # own handler is back once they are up. A fake cluster records what it started under.
+    seen = {}
+
+    class Cluster:
+        def __init__(self, **kwargs):
+            seen["sigint"] = signal.getsignal(signal.SIGINT)
+
+        def close(self):
+            pass
+
+    class Client:
+        def __init__(self, cluster):
+            pass
+
+        def close(self):
+            pass
+
+    fake = types.SimpleNamespace(LocalCluster=Cluster, Client=Client)
     before = signal.getsignal(signal.SIGINT)
-    with _sigint_ignored():
+    with _client(fake, DaskOptions(workers=1)):
+        assert signal.getsignal(signal.SIGINT) is before
+    assert seen["sigint"] is signal.SIG_IGN
+    # a worker the nanny restarts later ignores it too, through the plugin (local only)
+    plugin = ControllerCachePlugin(ignore_sigint=True)
+    try:
+        plugin.setup(None)
         assert signal.getsignal(signal.SIGINT) is signal.SIG_IGN
+    finally:
+        signal.signal(signal.SIGINT, before)
+    ControllerCachePlugin().setup(None)
     assert signal.getsignal(signal.SIGINT) is before

@@ -181,12 +181,9 @@ def cmd_node(args: argparse.Namespace) -> int:
     scenario = load_scenario(args.scenario)
     check_launchable(scenario)  # what a launch refuses, a node joined to one refuses too
     options = _options(args, args.stats)
-    print(
-        f"node {args.robot}: waiting up to {options.startup_s:g} s for the launch's plant",
-        file=sys.stderr,
-    )
+    # it logs "controller NAME ready (...); waiting up to S s for the plant" once it is
     stats = run_node("controller", scenario, options, robot=args.robot)
-    if stats.get("stopped"):
+    if stats.get("stopped_by_signal"):
         print(
             f"node {args.robot}: stopped by a signal after {stats['steps']} steps", file=sys.stderr
         )

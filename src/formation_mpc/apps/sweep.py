@@ -31,6 +31,7 @@ from formation_mpc.sweeps import (
     share_estimate,
 )
 from formation_mpc.sweeps.progress import NoProgress, Progress, make_progress
+from formation_mpc.sweeps.runner import StudyInterrupted
 from formation_mpc.sweeps.study import START_COLUMNS
 
 __all__ = ["StudySummary", "add_sweep_parser", "run_study", "study_figures"]
@@ -275,7 +276,7 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
         print(f"error: {exc}", file=sys.stderr)
         return EXIT_USAGE
     except KeyboardInterrupt as exc:
-        kept = str(exc) or "the finished batches are in the table"
+        kept = str(exc) if isinstance(exc, StudyInterrupted) else "the finished batches are kept"
         print(f"interrupted: {kept}; rerun to go on", file=sys.stderr)
         return EXIT_INTERRUPTED
     for line in summary.lines():

@@ -125,7 +125,12 @@ class ControllerNode:
             self._declare(net)
             presence = Presence(net, self.name)
             self._presence = presence
-            _log.info("controller %s ready (robots %s)", self.name, ", ".join(self.robots))
+            _log.info(
+                "controller %s ready (robots %s); waiting up to %g s for the plant",
+                self.name,
+                ", ".join(self.robots),
+                self.options.startup_s,
+            )
             deadline = time.monotonic() + self.options.startup_s
             while not presence.wait_for([PLANT_NODE], 0.2):
                 if self._stop:
@@ -147,7 +152,7 @@ class ControllerNode:
 
     def _request_stop(self) -> None:
         self._stop = True
-        self.stats["stopped"] = True  # by a signal, not by the plant's end
+        self.stats["stopped_by_signal"] = True  # not by the plant's end
         self.mail.close()
 
     def _declare(self, net: Any) -> None:

@@ -36,8 +36,6 @@ from typing import TYPE_CHECKING, Any, TextIO
 
 from formation_mpc.core.errors import ConfigurationError
 from formation_mpc.results.files import atomic_write_text, results_folder
-from formation_mpc.runtime.errors import TopicNameError
-from formation_mpc.runtime.keys import normalize_namespace
 from formation_mpc.runtime.mailbox import Mailbox
 from formation_mpc.runtime.messages import CLOCK
 from formation_mpc.runtime.options import (
@@ -347,7 +345,6 @@ def launch(
     unknown = sorted(set(remote or ()) - set(controller_nodes(scenario)))
     if unknown:
         raise ConfigurationError("remote", f"not controller nodes of the scenario: {unknown}")
-    _check_names(opts)  # before the folder's old results are cleared
     with results_folder(out_dir) as folder:
         folder.clear_previous()
         for name in ("nodes.json", "topics.json"):
@@ -364,17 +361,6 @@ def launch(
             stop or (lambda: ""),
         )
     raise AssertionError("unreachable")  # pragma: no cover
-
-
-def _check_names(opts: NodeOptions) -> None:
-    """The ROS domain id and namespace, refused by the options' names if they cannot be used."""
-    domain = opts.domain_id
-    if isinstance(domain, bool) or not isinstance(domain, int) or domain < 0:
-        raise ConfigurationError("--domain-id", f"must be a whole number >= 0, got {domain!r}")
-    try:
-        normalize_namespace(opts.namespace)
-    except TopicNameError as exc:
-        raise ConfigurationError("--namespace", str(exc)) from None
 
 
 def _launch_in(

@@ -10,7 +10,8 @@ from pathlib import Path
 from typing import Any, Literal, get_args
 
 from formation_mpc.core.errors import ConfigurationError
-from formation_mpc.runtime.keys import Layout
+from formation_mpc.runtime.errors import TopicNameError
+from formation_mpc.runtime.keys import Layout, normalize_namespace
 from formation_mpc.runtime.transport import Transport
 
 __all__ = [
@@ -106,6 +107,13 @@ class NodeOptions:
             raise ConfigurationError(
                 "startup_s", f"must be a positive number of s, got {self.startup_s!r}"
             )
+        domain = self.domain_id
+        if isinstance(domain, bool) or not isinstance(domain, int) or domain < 0:
+            raise ConfigurationError("--domain-id", f"must be a whole number >= 0, got {domain!r}")
+        try:
+            normalize_namespace(self.namespace)
+        except TopicNameError as exc:
+            raise ConfigurationError("--namespace", str(exc)) from None
         if not 0.0 <= self.drop < 1.0:
             raise ConfigurationError(
                 "--drop", f"must be a probability in [0, 1), got {self.drop!r}"

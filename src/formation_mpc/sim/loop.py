@@ -158,9 +158,15 @@ def run_closed_loop(
 
     try:
         return build()
-    except KeyboardInterrupt:
-        # A stop that raises where it lands (a launch's plant) came as the loop ended: the
-        # steps are all in the log, which building the record does not change; build it again.
+    except KeyboardInterrupt as exc:
+        # A first stop that raises where it lands (a launch's plant after a failed step)
+        # came while the record was built: the steps are all in the log, which building the
+        # record does not change, so build it again, marked interrupted (so that a caller
+        # that stops on it still does). A third signal ("SIGINT x3") stops at once.
+        if " x" in str(exc):
+            raise
+        if log.status == "completed":
+            log.stopped(exc, len(log.commands) * step)
         return build()
 
 

@@ -235,7 +235,8 @@ def run_dask(
         served = importlib.util.find_spec("bokeh") is not None
         note = "" if served else " (not served without bokeh: pip install bokeh)"
         echo(f"dashboard: {client.dashboard_link}{note}")
-        client.register_plugin(ControllerCachePlugin(), name=PLUGIN_NAME)
+        local = not options.scheduler  # a cluster of the study's own
+        client.register_plugin(ControllerCachePlugin(ignore_sigint=local), name=PLUGIN_NAME)
         futures = {client.submit(run_batch, list(group), pure=False): group for group in groups}
         try:
             for future in distributed.as_completed(futures):

@@ -33,7 +33,7 @@ from formation_mpc.sweeps.table import (
     write_part,
 )
 
-__all__ = ["PreparedStudy", "StudyRun", "prepare_study", "run_prepared"]
+__all__ = ["PreparedStudy", "StudyInterrupted", "StudyRun", "prepare_study", "run_prepared"]
 
 #: Version of the folder's layout, written to ``study.json``.
 FORMAT_VERSION = 1
@@ -84,6 +84,10 @@ class StudyRun:
     seconds: float = 0.0
     batches: int = 0
     extra: dict[str, Path] = field(default_factory=dict)
+
+
+class StudyInterrupted(KeyboardInterrupt):
+    """A study stopped by Ctrl-C or SIGTERM; its message says how many rows its table holds."""
 
 
 def prepare_study(path: str | Path, *, progress: Progress | None = None) -> PreparedStudy:
@@ -259,7 +263,7 @@ def run_prepared(
         report.stop()
         run.table, run.rows = merge_table(out_dir, columns, keep=prepared.keys)
     if interrupted:  # what was kept, for the closing line
-        raise KeyboardInterrupt(f"{run.rows} of {len(prepared.keys)} rows are in {run.table}")
+        raise StudyInterrupted(f"{run.rows} of {len(prepared.keys)} rows are in {run.table}")
     run.failed = sum(r["status"] != "completed" for r in read_rows(run.table))
     if csv:
         run.extra["csv"] = write_csv(run.table, out_dir / "table.csv")
