@@ -235,21 +235,36 @@ def _speeds(leader: Leader, t: NDArray[np.float64]) -> NDArray[np.float64]:
         return np.asarray(np.hypot(dp[:, 0], dp[:, 1]), dtype=float)
 
 
-def _slowest(leader: Leader, t0: float, t1: float) -> tuple[float, float, bool]:
-    """``(time, speed, finite)``: the first moment on ``[t0, t1]`` the leader (nearly) stops.
+def _sampled(
+    leader: Leader, t0: float, t1: float
+) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+    """``(t, p, dp)``: times, positions and velocities of the leader on ``[t0, t1]``.
 
-    Samples at least :data:`_SPEED_SAMPLES_PER_SECOND` per second (up to
-    :data:`_MAX_SPEED_SAMPLES`), then refines, with a bounded scalar search, the slowest
-    sample and every interval where the velocity turns by 90 degrees or more (a stop between
-    two samples), so that a recorded path halting between samples is not missed. Gives the
-    first moment with speed <= :data:`MIN_LEADER_SPEED`, else the slowest one found;
-    ``finite`` is False (with the first such time) if the speed is not a finite number.
+    At least :data:`_SPEED_SAMPLES_PER_SECOND` samples a second (at least
+    :data:`_MIN_SPEED_SAMPLES`, at most :data:`_MAX_SPEED_SAMPLES`).
     """
     span = t1 - t0
     n = int(min(_MAX_SPEED_SAMPLES, max(_MIN_SPEED_SAMPLES, _SPEED_SAMPLES_PER_SECOND * span + 1)))
     t = np.linspace(t0, t1, n)
     with np.errstate(all="ignore"):
-        _, dp, _ = leader.derivatives(t)
+        p, dp, _ = leader.derivatives(t)
+    return t, p, dp
+
+
+def _slowest(
+    leader: Leader, samples: tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]
+) -> tuple[float, float, bool]:
+    """``(time, speed, finite)``: the first moment of ``samples`` the leader (nearly) stops.
+
+    From the samples (:func:`_sampled`) it refines, with a bounded scalar search, the slowest
+    sample and every interval where the velocity turns by 90 degrees or more (a stop between
+    two samples), so that a recorded path halting between samples is not missed. Gives the
+    first moment with speed <= :data:`MIN_LEADER_SPEED`, else the slowest one found;
+    ``finite`` is False (with the first such time) if the speed is not a finite number.
+    """
+    t, _, dp = samples
+    n = len(t)
+    with np.errstate(all="ignore"):
         speed = np.hypot(dp[:, 0], dp[:, 1])
         turned = np.flatnonzero(np.sum(dp[:-1] * dp[1:], axis=1) <= 0)
     bad = np.flatnonzero(~np.isfinite(speed))
@@ -283,17 +298,16 @@ def _slowest(leader: Leader, t0: float, t1: float) -> tuple[float, float, bool]:
     return best_t, best_v, True
 
 
-def _out_of_bounds(leader: Leader, t0: float, t1: float) -> tuple[float, str] | None:
-    """``(time, what)``: the first sample on ``[t0, t1]`` beyond the bounds at the door.
+def _out_of_bounds(
+    samples: tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]],
+) -> tuple[float, str] | None:
+    """``(time, what)``: the first of ``samples`` (:func:`_sampled`) beyond the bounds at the door.
 
     Positions within :data:`~formation_mpc.scenarios.fields.MAX_MAGNITUDE` and speeds within
-    :data:`~formation_mpc.scenarios.fields.MAX_SPEED`, sampled as :func:`_slowest` samples.
+    :data:`~formation_mpc.scenarios.fields.MAX_SPEED`.
     """
-    span = t1 - t0
-    n = int(min(_MAX_SPEED_SAMPLES, max(_MIN_SPEED_SAMPLES, _SPEED_SAMPLES_PER_SECOND * span + 1)))
-    t = np.linspace(t0, t1, n)
+    t, p, dp = samples
     with np.errstate(all="ignore"):
-        p, dp, _ = leader.derivatives(t)
         speed = np.hypot(dp[:, 0], dp[:, 1])
     far = np.flatnonzero(np.any(np.abs(p) > MAX_MAGNITUDE, axis=1))
     fast = np.flatnonzero(speed > MAX_SPEED)
@@ -326,7 +340,8 @@ def leader_speed_problem(section: LeaderSection, duration: float, horizon: float
     """
     leader = build_leader(section)
     t1 = min(duration + horizon, sys.float_info.max)
-    when, speed, finite = _slowest(leader, 0.0, t1)
+    samples = _sampled(leader, 0.0, t1)  # one sampling for both checks
+    when, speed, finite = _slowest(leader, samples)
     window = (
         f"for t in [0, {fmt(t1)}] s (the {fmt(duration)} s run plus one "
         f"{fmt(horizon)} s horizon of preview)"
@@ -336,7 +351,7 @@ def leader_speed_problem(section: LeaderSection, duration: float, horizon: float
             f"leader speed is not a finite number at t = {when:.4g} s (got {speed}); "
             f"allowed: a finite speed > {MIN_LEADER_SPEED:g} m/s {window}"
         )
-    beyond = _out_of_bounds(leader, 0.0, t1)
+    beyond = _out_of_bounds(samples)
     if beyond is not None:
         hint = ""
         if isinstance(section, CsvLeader):
