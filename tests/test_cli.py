@@ -176,38 +176,33 @@ def test_robustness_says_the_file_s_own_disturbances_are_not_used(tmp_path, caps
     assert "Note: the scenario's own disturbances are not used" in table
 
 
-@pytest.mark.parametrize(("samples", "noted"), [(4, True), (80, False)])
-def test_a_recording_shorter_than_the_run_is_noted(tmp_path, capsys, samples, noted):
-    # 4 samples 0.5 s apart end at 1.5 s, before the 10 s run and its 2 s horizon; 80 at
-    # 39.5 s cover it.
-    t = np.arange(samples) * 0.5
+def _validate_recording(tmp_path, capsys, t, header="t,x,y"):
+    """stderr of validating paper-fig2 (10 s) behind a recording at times ``t``."""
     rows = "\n".join(f"{a},{0.2 * a},{0.1 * np.sin(a)}" for a in t)
-    (tmp_path / "rec.csv").write_text("t,x,y\n" + rows + "\n")
+    (tmp_path / "rec.csv").write_bytes((header + "\n" + rows + "\n").encode("utf-8"))
     doc = yaml.safe_load((ROOT / "src/formation_mpc/scenarios/data/paper-fig2.yaml").read_text())
     doc.update(duration=10.0, leader={"path": "csv", "file": "rec.csv"})
     doc["followers"][0]["pose"] = [-1.0, 0.0, 0.0]
     path = tmp_path / "rec.yaml"
     path.write_text(yaml.safe_dump(doc))
     assert main(["validate", str(path)]) == 0
-    err = capsys.readouterr().err
+    return capsys.readouterr().err
+
+
+@pytest.mark.parametrize(("samples", "noted"), [(4, True), (80, False)])
+def test_a_recording_shorter_than_the_run_is_noted(tmp_path, capsys, samples, noted):
+    # 4 samples 0.5 s apart end at 1.5 s, before the 10 s run and its 2 s horizon; 80 at
+    # 39.5 s cover it.
+    err = _validate_recording(tmp_path, capsys, np.arange(samples) * 0.5)
     assert ("leader: the recording ends at 1.5 s" in err) is noted
     assert ("drives straight on at its last velocity" in err) is noted
 
 
 @pytest.mark.parametrize(("first", "noted"), [(5.0, True), (0.0, False)])
 def test_a_recording_that_starts_after_zero_is_noted(tmp_path, capsys, first, noted):
-    # 80 samples 0.5 s apart from `first`: the run starts at 0 s, before a recording at 5 s
-    t = first + np.arange(80) * 0.5
-    rows = "\n".join(f"{a},{0.2 * a},{0.1 * np.sin(a)}" for a in t)
+    # 80 samples 0.5 s apart from `first`: the run starts at 0 s, before a recording at 5 s;
     # with a byte-order mark, as spreadsheets save it: not part of the header's "t"
-    (tmp_path / "rec.csv").write_bytes(("\ufefft,x,y\n" + rows + "\n").encode("utf-8"))
-    doc = yaml.safe_load((ROOT / "src/formation_mpc/scenarios/data/paper-fig2.yaml").read_text())
-    doc.update(duration=10.0, leader={"path": "csv", "file": "rec.csv"})
-    doc["followers"][0]["pose"] = [-1.0, 0.0, 0.0]
-    path = tmp_path / "rec.yaml"
-    path.write_text(yaml.safe_dump(doc))
-    assert main(["validate", str(path)]) == 0
-    err = capsys.readouterr().err
+    err = _validate_recording(tmp_path, capsys, first + np.arange(80) * 0.5, "\ufefft,x,y")
     assert ("leader: the recording starts at 5 s and the run at 0 s" in err) is noted, err
     assert ("drives straight at its first velocity" in err) is noted
 
