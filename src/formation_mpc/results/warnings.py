@@ -205,31 +205,40 @@ def closest_approach(result: SimResult) -> dict[str, Any] | None:
     out: dict[str, Any] = {"robots": None, "obstacle": None}
     if sep.size and not np.all(np.isnan(sep)):
         k = int(np.nanargmin(sep))
-        robots: dict[str, Any] = {
+        out["robots"] = {
             "distance": float(sep[k]),
             "time": round(_time(result, k), 9),
-            "pair": None,
+            "pair": _pair_at(result, k, float(sep[k])),
             "safety_radius": result.safety_radius,
         }
-        if len(result.follower_names) >= 2 and k < len(result.follower_poses):
-            pair, dist = closest_pair(*_robot_poses(result, k))
-            if np.isclose(dist, sep[k], rtol=1e-6, atol=1e-9):
-                robots["pair"] = pair
-        out["robots"] = robots
     if clear.size and not np.all(np.isnan(clear)) and result.obstacles:
         k = int(np.nanargmin(clear))
-        poses, names = _robot_poses(result, min(k, len(result.follower_poses) - 1))
-        obst = np.asarray(result.obstacles, dtype=float).reshape(-1, 3)
-        gap = np.linalg.norm(poses[:, None, :2] - obst[None, :, :2], axis=-1) - obst[None, :, 2]
-        f, o = np.unravel_index(int(np.argmin(gap)), gap.shape)
+        robot, o = _nearest_obstacle(result, min(k, len(result.follower_poses) - 1))
         out["obstacle"] = {
             "distance": float(clear[k]),
             "time": round(_time(result, k), 9),
-            "robot": names[int(f)],
-            "obstacle": int(o),
+            "robot": robot,
+            "obstacle": o,
             "clearance": result.obstacle_clearance,
         }
     return out if out["robots"] or out["obstacle"] else None
+
+
+def _pair_at(result: SimResult, k: int, distance: float) -> list[str] | None:
+    """The two robots ``distance`` apart at sample ``k`` (the closest pair), or None."""
+    if len(result.follower_names) < 2 or k >= len(result.follower_poses):
+        return None
+    pair, dist = closest_pair(*_robot_poses(result, k))
+    return pair if np.isclose(dist, distance, rtol=1e-6, atol=1e-9) else None
+
+
+def _nearest_obstacle(result: SimResult, k: int) -> tuple[str, int]:
+    """The robot and the obstacle whose centre and edge are nearest at sample ``k``."""
+    poses, names = _robot_poses(result, k)
+    obst = np.asarray(result.obstacles, dtype=float).reshape(-1, 3)
+    gap = np.linalg.norm(poses[:, None, :2] - obst[None, :, :2], axis=-1) - obst[None, :, 2]
+    f, o = np.unravel_index(int(np.argmin(gap)), gap.shape)
+    return names[int(f)], int(o)
 
 
 def _robot_poses(result: SimResult, k: int) -> tuple[NDArray[np.float64], list[str]]:
@@ -257,11 +266,9 @@ def _safety(result: SimResult) -> list[dict[str, Any]]:
         "steps": len(breach),
     }
     where = ""
-    if len(result.follower_names) >= 2 and first < len(result.follower_poses):
-        pair, dist = closest_pair(*_robot_poses(result, first))
-        if np.isclose(dist, sep[first], rtol=1e-6, atol=1e-9):
-            entry["robots"] = pair
-            where = f"{pair[0]}-{pair[1]} "
+    if (pair := _pair_at(result, first, float(sep[first]))) is not None:
+        entry["robots"] = pair
+        where = f"{pair[0]}-{pair[1]} "
     closest = ""
     if entry["min_distance"] < entry["distance"] - 5e-4:
         closest = f"; closest {entry['min_distance']:.3f} m at {entry['min_time']:.1f} s"
@@ -297,13 +304,8 @@ def _obstacle(result: SimResult) -> list[dict[str, Any]]:
     }
     robot = ""
     if result.obstacles and first < len(result.follower_poses):
-        poses, names = _robot_poses(result, first)
-        obst = np.asarray(result.obstacles, dtype=float).reshape(-1, 3)
-        gap = np.linalg.norm(poses[:, None, :2] - obst[None, :, :2], axis=-1) - obst[None, :, 2]
-        f, o = np.unravel_index(int(np.argmin(gap)), gap.shape)
-        entry["robots"] = [names[int(f)]]
-        entry["obstacle"] = int(o)
-        robot = names[int(f)]
+        robot, entry["obstacle"] = _nearest_obstacle(result, first)
+        entry["robots"] = [robot]
     o_name = f"obstacle {entry['obstacle']}" if "obstacle" in entry else "an obstacle"
     if inside.size:
         where = f"{robot} in {o_name}, " if robot else ""
