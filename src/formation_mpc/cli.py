@@ -60,6 +60,7 @@ from formation_mpc.plots.animate import animate_result
 from formation_mpc.plots.certificate import plot_certificate
 from formation_mpc.plots.figure import plot_result
 from formation_mpc.results.files import load_result, os_problem
+from formation_mpc.results.warnings import nearest_obstacle
 from formation_mpc.scenarios import (
     DEFAULT_AVOIDANCE_ORDER,
     DEFAULT_AVOIDANCE_WEIGHT,
@@ -139,14 +140,13 @@ def _note_close_starts(sc: Scenario, source: str) -> None:
         )
     obst = sc.obstacles_array()
     if len(obst):
-        edge = np.linalg.norm(c[:, None, :] - obst[None, :, :2], axis=-1) - obst[None, :, 2]
+        robot, o, edge = nearest_obstacle(poses, names, obst)
         need = 0.5 * radius
-        f, o = np.unravel_index(int(np.argmin(edge)), edge.shape)
-        if edge[f, o] < need:
+        if edge < need:
             print(
-                f"note: {source}: {names[int(f)]} starts {edge[f, o]:.3f} m from obstacles[{o}]'s "
-                f"edge, inside the clearance of half the safety radius ({need:g} m): the run "
-                "warns of it at 0 s",
+                f"note: {source}: {robot} starts {edge:.3f} m from obstacles[{o}]'s edge, "
+                f"inside the clearance of half the safety radius ({need:g} m): the run warns "
+                "of it at 0 s",
                 file=sys.stderr,
             )
 

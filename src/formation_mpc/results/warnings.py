@@ -62,6 +62,7 @@ __all__ = [
     "closest_approach",
     "closest_pair",
     "fallback_counts",
+    "nearest_obstacle",
     "rate_text",
     "run_warnings",
     "warning_line",
@@ -232,13 +233,24 @@ def _pair_at(result: SimResult, k: int, distance: float) -> list[str] | None:
     return pair if np.isclose(dist, distance, rtol=1e-6, atol=1e-9) else None
 
 
+def nearest_obstacle(
+    poses: NDArray[np.float64], names: list[str], obstacles: Any
+) -> tuple[str, int, float]:
+    """The robot and the obstacle (index) whose centre and edge are nearest, and that gap (m).
+
+    ``obstacles`` as ``(m, 3)`` circles ``x, y, radius`` (at least one); negative: inside.
+    """
+    c = np.asarray(poses, dtype=float)[:, :2]
+    obst = np.asarray(obstacles, dtype=float).reshape(-1, 3)
+    gap = np.linalg.norm(c[:, None, :] - obst[None, :, :2], axis=-1) - obst[None, :, 2]
+    f, o = np.unravel_index(int(np.argmin(gap)), gap.shape)
+    return names[int(f)], int(o), float(gap[f, o])
+
+
 def _nearest_obstacle(result: SimResult, k: int) -> tuple[str, int]:
     """The robot and the obstacle whose centre and edge are nearest at sample ``k``."""
-    poses, names = _robot_poses(result, k)
-    obst = np.asarray(result.obstacles, dtype=float).reshape(-1, 3)
-    gap = np.linalg.norm(poses[:, None, :2] - obst[None, :, :2], axis=-1) - obst[None, :, 2]
-    f, o = np.unravel_index(int(np.argmin(gap)), gap.shape)
-    return names[int(f)], int(o)
+    robot, o, _ = nearest_obstacle(*_robot_poses(result, k), result.obstacles)
+    return robot, o
 
 
 def _robot_poses(result: SimResult, k: int) -> tuple[NDArray[np.float64], list[str]]:
