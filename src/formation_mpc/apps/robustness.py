@@ -104,18 +104,12 @@ def _summary(res: SimResult) -> dict[str, Any]:
         "fallbacks": sum(m.get("fallbacks", {}).values()),
         # a team's columns (one robot alone: no pair, "-")
         "team": "min_separation" in res.diagnostics,
-        "min_separation": _smallest(res.diagnostics.get("min_separation")),
-        "min_clearance": _smallest(res.diagnostics.get("min_clearance")),
+        # metrics.json's closest robots and obstacle edge (None: no such column)
+        "min_separation": ((m.get("closest") or {}).get("robots") or {}).get("distance"),
+        "min_clearance": ((m.get("closest") or {}).get("obstacle") or {}).get("distance"),
         "safety_radius": res.safety_radius,
         "warnings": sorted({w["kind"] for w in m.get("warnings", ())}),
     }
-
-
-def _smallest(column: list[Any] | None) -> float | None:
-    """The smallest finite number of a diagnostics column, or None without one."""
-    values = [float(v) for v in column or [] if v != ""]
-    values = [v for v in values if np.isfinite(v)]  # no obstacle: inf
-    return min(values) if values else None
 
 
 def robustness_table(
