@@ -305,3 +305,134 @@ def test_a_team_step_checks_its_poses_order_and_leader():
     assert commands.shape == (2, 2) and np.all(np.isfinite(commands))
     with pytest.raises(ConfigurationError, match="a whole number >= 1"):
         TeamMPC(graph, RobotSpec(), MPCSettings(), compile=False, workers=2.5)
+
+
+# ----------------------------------------------------------------- arguments of the API
+
+
+def test_ll_step_refuses_transposed_poses():
+    # (3, 2) has the six values of two poses; reshaped, it would scramble them silently.
+    from formation_mpc.formations import LLModel
+    from formation_mpc.mpc import FormationMPC, MPCSettings
+
+    model = LLModel(0.1, [0.5, 3 * np.pi / 4, 0.5, 0.5 * np.sqrt(2)])
+    settings = MPCSettings(P=[0.5] * 4, S=[1] * 4, K=[0.8] * 4)
+    ctrl = FormationMPC(model, RobotSpec(), settings, compile=False)
+    poses = np.array([[0.0, -0.4, np.pi / 2], [0.0, -0.8, np.pi / 2]])
+    with pytest.raises(ConfigurationError, match=r"expected shape \(2, 3\).*got \(3, 2\)"):
+        ctrl.step(0.0, poses.T, Line(heading=0.0, speed=0.3))
+    command, _ = ctrl.step(0.0, poses.reshape(-1), Line(heading=0.0, speed=0.3))
+    assert command.shape == (2, 2)
+
+
+@pytest.mark.parametrize(
+    ("t", "poses", "field"),
+    [
+        (0.0, "abc", "poses"),
+        (0.0, [[0.0, "x", 0.0]], "poses"),
+        (None, POSE, "t"),
+        ("soon", POSE, "t"),
+        (float("nan"), POSE, "t"),
+    ],
+)
+def test_step_names_a_bad_time_or_pose(controller, t, poses, field):
+    with pytest.raises(ConfigurationError) as info:
+        controller.step(t, poses, Line(heading=0.0, speed=0.3))
+    assert info.value.field == field
+
+
+def test_baseline_checks_its_arguments_as_the_mpc_does():
+    from formation_mpc.control import FeedbackLinearization
+    from formation_mpc.formations import LPsiModel
+
+    fl = FeedbackLinearization(LPsiModel(0.1, [0.5, np.pi]), RobotSpec(), [0.8, 0.8])
+    leader = Line(heading=0.0, speed=0.3)
+    with pytest.raises(ConfigurationError, match=r"^poses: expected shape \(1, 3\)"):
+        fl.step(0.0, np.zeros((2, 3)), leader)
+    with pytest.raises(ConfigurationError) as info:
+        fl.step(None, POSE, leader)
+    assert info.value.field == "t"
+    with pytest.raises(LeaderError, match="RaisingLeader"):
+        fl.step(0.0, POSE, RaisingLeader())
+
+
+def test_controller_parts_must_be_of_their_types_and_agree_on_d():
+    from formation_mpc.formations import LPsiModel
+    from formation_mpc.mpc import FormationMPC, MPCSettings
+
+    model = LPsiModel(0.1, [0.5, np.pi])
+    with pytest.raises(ConfigurationError) as info:
+        FormationMPC(model, RobotSpec(), {"horizon": 2.0})  # type: ignore[arg-type]
+    assert info.value.field == "settings" and "MPCSettings" in str(info.value)
+    with pytest.raises(ConfigurationError) as info:
+        FormationMPC(model, (0.8, 1.57), MPCSettings())  # type: ignore[arg-type]
+    assert info.value.field == "robot"
+    # The model's d would be used and the robot's ignored, silently.
+    with pytest.raises(ConfigurationError, match=r"^robot.d: 0.2 m, but the model's hand point"):
+        FormationMPC(model, RobotSpec(d=0.2), MPCSettings(), compile=False)
+
+
+@pytest.mark.parametrize(
+    ("d", "desired", "field", "fragment"),
+    [
+        (0.1, "ab", "desired", "needs 2 numbers"),
+        ("0.1", [0.5, np.pi], "robot.d", "must be a number"),
+    ],
+)
+def test_models_name_arguments_that_are_not_numbers(d, desired, field, fragment):
+    from formation_mpc.formations import LPsiModel
+
+    with pytest.raises(ConfigurationError) as info:
+        LPsiModel(d, desired)
+    assert info.value.field == field and fragment in str(info.value)
+
+
+def test_ll_model_refuses_a_separation_no_placement_gives():
+    # validate refuses the same numbers in a scenario file (formation.l_jk).
+    from formation_mpc.formations import LLModel
+
+    with pytest.raises(ConfigurationError, match=r"allowed: 0\.3 <= l_jk <= 0\.7 m") as info:
+        LLModel(0.1, [0.5, np.pi, 0.1, 5.0])
+    assert info.value.field == "desired"
+    assert LLModel(0.1, [0.5, np.pi, 0.1, 0.7]).desired[3] == 0.7  # the end of the range
+
+
+def _two_robot_team(**kw):
+    from formation_mpc.control.team import TeamMPC
+    from formation_mpc.formations.graph import FormationGraph, Link
+    from formation_mpc.mpc import MPCSettings
+
+    graph = FormationGraph(
+        (
+            Link("a", ("leader",), "l-psi", (0.5, np.pi)),
+            Link("b", ("a",), "l-psi", (0.5, np.pi)),
+        )
+    )
+    return TeamMPC(graph, RobotSpec(), MPCSettings(**kw), compile=False, workers=1)
+
+
+def test_a_team_step_checks_the_plans_it_is_given():
+    team = _two_robot_team()
+    poses = np.array([[-0.6, 0.0, 0.0], [-1.2, 0.0, 0.0]])
+    leader = Line(start=(0.0, 0.0), heading=0.0, speed=0.2)
+    good = team.published_plans()
+    cases = [
+        ({"b": good["b"]}, "plans", "no plan of 'a', which 'b' follows"),
+        ({**good, "c": good["a"]}, "plans", "'c' is not a follower of the team"),
+        ({**good, "a": good["a"][:, :1]}, "plans['a']", "got (10, 1)"),
+        ({**good, "a": "x"}, "plans['a']", "must be numbers"),
+    ]
+    for plans, field, fragment in cases:
+        with pytest.raises(ConfigurationError) as info:
+            team.step(0.0, poses, leader, plans=plans)
+        assert info.value.field == field and fragment in str(info.value), plans.keys()
+    with pytest.raises(ConfigurationError, match="no plan of 'a'"):
+        team.step_follower("b", 0.0, poses, leader.sample(np.arange(21) * 0.1), {})
+    commands, _ = team.step(0.0, poses, leader, plans=good)
+    assert commands.shape == (2, 2)
+
+
+def test_a_team_refuses_a_compensated_input_delay():
+    with pytest.raises(ConfigurationError) as info:
+        _two_robot_team(input_delay=1)
+    assert info.value.field == "settings.input_delay"

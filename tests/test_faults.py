@@ -76,18 +76,57 @@ def test_fault_after_a_good_step_uses_previous_plan(mode, budget):
     assert np.allclose(infos[1].plan[:-1], infos[0].plan[1:])
 
 
-def test_fault_at_the_first_step_uses_terminal_law_then_stop():
+def test_fault_at_the_first_step_stops():
+    # No previous plan: the terminal controller never drives a robot, so the robot stops.
     ctrl = controller()
     ctrl.solver = Faulty(ctrl.solver, "raise", after=0)
     u, info = ctrl.step(0.0, START, LEADER)
-    assert info.fallback == "terminal_law"
-    assert "solver raised RuntimeError" in info.status
-    # Singular geometry for the terminal law too (hand point on the leader): stop.
-    ctrl.reset()
-    on_leader = np.array([[0.8 - 0.1, 0.0, 0.0]])
-    u, info = ctrl.step(0.0, on_leader, LEADER)
     assert info.fallback == "stop"
+    assert "solver raised RuntimeError" in info.status
     assert np.array_equal(u, [[0.0, 0.0]])
+
+
+@pytest.mark.parametrize("mode", ["raise", "lost_pose"])
+def test_previous_plan_serves_n_minus_1_steps_then_stop(mode):
+    # After j fallbacks in a row the previous plan starts with interval j + 1 of the last
+    # optimised plan; from j = N - 1 on it would hold only the terminal law's intervals.
+    ctrl = controller()
+    N = ctrl.problem.N
+    poses = np.array([[-2.0, 2.0, 0.0]])  # far off: the last optimised plan drives at speed
+    u, info = ctrl.step(0.0, poses, LEADER)
+    assert info.fallback == ""
+    optimised = info.plan.copy()
+    if mode == "raise":
+        ctrl.solver = Faulty(ctrl.solver, "raise", after=0)
+    fallbacks, sent = [], []
+    for k in range(1, N + 3):
+        poses = arc_step(poses, u, 0.2)
+        measured = np.full((1, 3), np.nan) if mode == "lost_pose" else poses
+        u, info = ctrl.step(0.2 * k, measured, LEADER)
+        fallbacks.append(info.fallback)
+        sent.append(u.copy())
+    assert fallbacks == ["previous_plan"] * (N - 1) + ["stop"] * 3
+    for j in range(1, N):  # the j-th fallback applies interval j of the optimised plan
+        assert np.allclose(sent[j - 1], optimised[j])
+    assert np.any(sent[N - 2] != 0.0)  # still driving on the plan, then stopped
+    assert all(np.array_equal(s, [[0.0, 0.0]]) for s in sent[N - 1 :])
+
+
+def test_a_good_step_renews_the_previous_plan():
+    # Fallbacks in a row are counted from the last optimised plan: one good step in between
+    # gives the previous plan its N - 1 steps again.
+    ctrl = controller()
+    ctrl.step(0.0, START, LEADER)
+    faulty = Faulty(ctrl.solver, "raise", after=0)
+    good = ctrl.solver
+    pattern = ["raise"] * (ctrl.problem.N - 2) + ["good"] + ["raise"] * (ctrl.problem.N - 1)
+    out = []
+    for k, what in enumerate(pattern, start=1):
+        ctrl.solver = faulty if what == "raise" else good
+        _, info = ctrl.step(0.2 * k, START, LEADER)
+        out.append(info.fallback)
+    assert "stop" not in out
+    assert out.count("previous_plan") == len(pattern) - 1
 
 
 def test_real_time_budget_too_small():

@@ -76,6 +76,25 @@ def test_known_input_delay_is_compensated():
     assert tails[1] < 1e-9
 
 
+def test_with_input_delay_preview_times_are_what_step_samples():
+    # step(t) plans from when its command acts, input_delay steps after t, and samples the
+    # leader there; step_with_track on a track sampled at preview_times gives the same.
+    from formation_mpc.core.robot import arc_step
+
+    sc = load_scenario("paper-fig2")
+    by_step, by_track = (build_controller(sc, input_delay=1) for _ in range(2))
+    leader = sc.build_leader()
+    dt = by_step.settings.step
+    assert np.allclose(by_step.preview_times(1.0), 1.0 + dt + by_step.problem.quad_offsets)
+    poses = sc.initial_poses
+    for k in range(6):
+        t = k * dt
+        u1, _ = by_step.step(t, poses, leader)
+        u2, _ = by_track.step_with_track(poses, leader.sample(by_track.preview_times(t)))
+        assert np.array_equal(u1, u2), k
+        poses = arc_step(poses, u1, dt)
+
+
 def test_a_team_table_shows_the_closest_obstacle_edge_and_says_what_its_columns_hold():
     from formation_mpc.apps.robustness import _table
 

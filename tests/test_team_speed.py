@@ -139,7 +139,7 @@ def test_results_do_not_depend_on_how_the_followers_are_split():
 
 def test_lost_plans_give_the_same_results_in_workers():
     # A robot's plan missing from those received: held at its pose by the filter, and its
-    # follower's step fails the same way in both (it needs the plan of its ref).
+    # follower's step is refused the same way in both (it needs the plan of its ref).
     ref = _run(_team(1), drop="f")
     with _team(2) as team:
         _assert_same(ref, _run(team, drop="f"))
@@ -147,7 +147,7 @@ def test_lost_plans_give_the_same_results_in_workers():
     try:
         for team in (one, two):
             plans = {n: p for n, p in team.published_plans().items() if n != "a"}
-            with pytest.raises(KeyError):
+            with pytest.raises(ConfigurationError, match="no plan of 'a', which 'c' follows"):
                 team.step(0.0, _initial(), Circle(radius=4.0, rate=0.1), plans=plans)
     finally:
         two.close()

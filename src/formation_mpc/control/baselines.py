@@ -14,9 +14,9 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from formation_mpc.core.errors import ConfigurationError
-from formation_mpc.core.robot import RobotSpec
+from formation_mpc.core.robot import RobotSpec, measured_poses, measured_time
 from formation_mpc.formations.base import FormationModel
-from formation_mpc.mpc.controller import LeaderPreview
+from formation_mpc.mpc.controller import LeaderPreview, sample_leader
 
 __all__ = ["FeedbackLinearization"]
 
@@ -55,16 +55,23 @@ class FeedbackLinearization:
 
         Where ``G`` is singular or the law is not finite the robots are stopped, and the
         ``status`` diagnostic says why.
+
+        Raises:
+            ConfigurationError: ``t`` is not a finite time, or ``poses`` is not
+                ``(n_followers, 3)``.
+            LeaderError: ``leader.sample`` raised, or returned the wrong number of samples.
         """
         t0 = time.perf_counter()
-        track = leader.sample([t])
+        t = measured_time(t)
+        poses = measured_poses(poses, self.model.n_followers)
+        track = sample_leader(leader, np.array([t]), self.model.n_refs)
         lp, ui = track.poses[0], track.inputs[0]
         m = self.model
         status = "ok"
         try:
             Gm = m.G(lp, poses)
             rhs = m.F(lp, poses) @ ui + self.K @ m.error(lp, poses)
-            if abs(float(m.singularity_fn(lp, np.asarray(poses).reshape(-1), m.desired))) < 1e-6:
+            if abs(float(m.singularity_fn(lp, poses.reshape(-1), m.desired))) < 1e-6:
                 raise np.linalg.LinAlgError("singular G")
             u = np.linalg.solve(Gm, rhs).reshape(m.n_followers, 2)
             if not np.all(np.isfinite(u)):

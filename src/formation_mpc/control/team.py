@@ -27,7 +27,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 
 from formation_mpc.control.gaps import bridge_gaps
 from formation_mpc.control.parallel import ParallelTeam, PartStep, split
@@ -40,7 +40,7 @@ from formation_mpc.control.tracks import (
     plan_tracks,
 )
 from formation_mpc.core.errors import ConfigurationError
-from formation_mpc.core.robot import RobotSpec
+from formation_mpc.core.robot import RobotSpec, measured_poses, measured_time
 from formation_mpc.formations import DistanceDistanceModel, LPsiModel
 from formation_mpc.formations.graph import LEADER, FormationGraph
 from formation_mpc.formations.patterns import slot_sides
@@ -153,7 +153,12 @@ class TeamMPC:
     Args:
         graph: The formation graph.
         robot: Limits and hand-point offset (all robots alike).
-        settings: MPC settings (``P``, ``S``, ``K`` of length 2).
+        settings: MPC settings (``P``, ``S``, ``K`` of length 2), as given: a team built
+            here gets :class:`~formation_mpc.mpc.MPCSettings`' own defaults (the paper's
+            cost and first guess). A team scenario fills in its defaults first
+            (``rate_weight`` :data:`~formation_mpc.scenarios.team.DEFAULT_TEAM_RATE_WEIGHT`,
+            ``start_factor`` 1, ``escape`` with obstacles): give those here for the same
+            controller.
         avoidance: Collision-avoidance settings, or ``None`` for none. Its
             ``n_obstacles`` must cover ``obstacles``; it is raised to cover the fillers of
             :attr:`planning_obstacles` as well.
@@ -187,7 +192,8 @@ class TeamMPC:
 
     Raises:
         ConfigurationError: On an unknown ``avoidance_order``, fewer obstacle slots in
-            ``avoidance`` than obstacles, ``workers`` below 1, or an unknown follower.
+            ``avoidance`` than obstacles, ``workers`` below 1, an unknown follower, or
+            ``settings.input_delay`` above 0.
     """
 
     name = "team-mpc"
@@ -210,6 +216,12 @@ class TeamMPC:
                 "avoidance_order", f"one of {', '.join(AVOIDANCE_ORDERS)}, got {avoidance_order!r}"
             )
         self.avoidance_order = avoidance_order
+        if settings.input_delay:
+            raise ConfigurationError(
+                "settings.input_delay",
+                "not supported for a team (the safety filter may change a command after its "
+                f"controller sent it); allowed: 0, got {settings.input_delay}",
+            )
         self.graph = graph
         self.robot = robot
         self.settings = settings
@@ -217,7 +229,11 @@ class TeamMPC:
             np.zeros((0, 3)) if obstacles is None else np.asarray(obstacles, float).reshape(-1, 3)
         )
         if avoidance is not None and avoidance.n_obstacles < len(self.obstacles):
-            raise ConfigurationError("avoidance.n_obstacles", "fewer slots than obstacles")
+            raise ConfigurationError(
+                "avoidance.n_obstacles",
+                f"{avoidance.n_obstacles} slot(s) for {len(self.obstacles)} obstacle(s); "
+                f"give at least {len(self.obstacles)}",
+            )
         #: What the followers' plans keep clear of: :attr:`obstacles`, and fillers in the
         #: gaps between them that no plan can pass (:func:`~formation_mpc.control.gaps.
         #: bridge_gaps`, for a passage of the safety radius plus twice the plans' margin).
@@ -402,18 +418,15 @@ class TeamMPC:
             Commands ``(n, 2)`` in :attr:`names` order, and diagnostics.
 
         Raises:
-            ConfigurationError: ``poses`` does not hold one pose per follower, or ``order``
-                is not a permutation of :attr:`names`.
+            ConfigurationError: ``t`` is not a finite time, ``poses`` is not one pose per
+                follower (``(n, 3)``), ``order`` is not a permutation of :attr:`names`, or
+                ``plans`` holds a plan of the wrong shape or of a robot not in the team, or
+                lacks one that a follower follows.
             LeaderError: ``leader.sample`` raised, or returned the wrong number of samples.
         """
         t0 = time.perf_counter()
-        n = len(self.names)
-        poses = np.asarray(poses, dtype=float)
-        if poses.size != 3 * n:
-            raise ConfigurationError(
-                "poses", f"expected shape ({n}, 3) for {n} follower(s), got {poses.shape}"
-            )
-        poses = poses.reshape(n, 3)
+        t = measured_time(t)
+        poses = measured_poses(poses, len(self.names))
         index = self._index
         names = list(self.names) if order is None else list(order)
         if sorted(names) != sorted(self.names):
@@ -423,6 +436,8 @@ class TeamMPC:
             )
         if plans is None:
             plans = self.published_plans()  # all published before anyone solves
+        else:
+            plans = self._checked_plans(plans, self.followers)
         leader_track = sample_leader(leader, t + np.arange(2 * self.N + 1) * self.dt / 2)
         info = TeamStepInfo()
         if self.workers > 1:
@@ -507,10 +522,46 @@ class TeamMPC:
         Returns:
             The command ``(2,)`` (after the safety filter) and the follower's diagnostics.
         """
-        poses = np.asarray(poses, dtype=float).reshape(len(self.names), 3)
-        shared = SharedStep(t, poses, plans, self.names, self.dt)
+        if name not in self.controllers:
+            raise ConfigurationError(
+                "name", f"{name!r} is not a follower this team steps ({', '.join(self.followers)})"
+            )
+        poses = measured_poses(poses, len(self.names))
+        plans = self._checked_plans(plans, [name])
+        shared = SharedStep(measured_time(t), poses, plans, self.names, self.dt)
         commands, infos = self._step_some([name], leader_track, shared)
         return commands[0], infos[0]
+
+    def _checked_plans(
+        self, plans: Mapping[str, ArrayLike], stepped: Sequence[str]
+    ) -> dict[str, NDArray[np.float64]]:
+        """The plans a caller gave, each ``(N, 2)`` of a follower; those ``stepped`` follow.
+
+        Raises:
+            ConfigurationError: A plan of a robot not in the team, of the wrong shape or
+                not numbers, or no plan of a robot that one of ``stepped`` follows.
+        """
+        out: dict[str, NDArray[np.float64]] = {}
+        for name, plan in plans.items():
+            if name not in self._index:
+                raise ConfigurationError(
+                    "plans", f"{name!r} is not a follower of the team ({', '.join(self.names)})"
+                )
+            try:
+                arr = np.asarray(plan, dtype=float)
+            except (TypeError, ValueError) as exc:
+                raise ConfigurationError(f"plans[{name!r}]", f"must be numbers: {exc}") from None
+            if arr.shape != (self.N, 2):
+                raise ConfigurationError(
+                    f"plans[{name!r}]",
+                    f"expected shape ({self.N}, 2) (N intervals of [v, w]), got {arr.shape}",
+                )
+            out[name] = arr
+        for name in stepped:
+            for ref in self._links[name].refs:
+                if ref != LEADER and ref not in out:
+                    raise ConfigurationError("plans", f"no plan of {ref!r}, which {name!r} follows")
+        return out
 
     def _step_some(
         self, names: Sequence[str], leader_track: LeaderTrack, shared: SharedStep

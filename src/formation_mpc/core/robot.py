@@ -26,6 +26,8 @@ __all__ = [
     "arc_step",
     "arc_step_sym",
     "hand_point",
+    "measured_poses",
+    "measured_time",
     "unicycle_rhs",
     "wrap_to_pi",
 ]
@@ -114,6 +116,38 @@ class RobotSpec:
             and np.all(flat[:, 0] <= self.v_max + tol)
             and np.all(np.abs(flat[:, 1]) <= self.w_max + tol)
         )
+
+
+def measured_poses(poses: ArrayLike, n: int, field: str = "poses") -> NDArray[np.float64]:
+    """``n`` measured poses as an ``(n, 3)`` array, or a :class:`ConfigurationError`.
+
+    Accepted: shape ``(n, 3)``, or ``(3 n,)`` (poses one after another). Any other shape is
+    refused, also one with the right number of values, such as the transpose ``(3, n)``:
+    reshaped, it would scramble the poses. Non-finite values pass (a lost measurement is
+    the controller's fallback to handle, not an argument error).
+    """
+    try:
+        arr = np.asarray(poses, dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise ConfigurationError(field, f"must be numbers, shape ({n}, 3): {exc}") from None
+    if arr.shape not in ((n, 3), (3 * n,)):
+        raise ConfigurationError(
+            field, f"expected shape ({n}, 3) for {n} follower(s), got {arr.shape}"
+        )
+    return arr.reshape(n, 3)
+
+
+def measured_time(t: object, field: str = "t") -> float:
+    """``t`` as a finite number of seconds, or a :class:`ConfigurationError`."""
+    if isinstance(t, bool):
+        raise ConfigurationError(field, f"must be a time in s, got {t!r}")
+    try:
+        value = float(t)  # type: ignore[arg-type]
+    except (TypeError, ValueError):
+        raise ConfigurationError(field, f"must be a time in s, got {t!r}") from None
+    if not np.isfinite(value):
+        raise ConfigurationError(field, f"must be finite, got {value}")
+    return value
 
 
 def wrap_to_pi(angle: ArrayLike) -> NDArray[np.float64]:

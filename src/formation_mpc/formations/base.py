@@ -153,11 +153,21 @@ class FormationModel(ABC):
 
         Raises:
             ConfigurationError: ``d`` is not > 0; ``desired`` has the wrong size, a value
-                that is not finite, or a separation (a distance state) that is not > 0.
+                that is not finite, or a separation (a distance state) that is not > 0; or
+                no placement of the robots gives the pattern (l-l: an ``l_jk`` out of
+                :func:`~formation_mpc.formations.ll.l_jk_range`).
         """
+        if isinstance(d, bool) or not isinstance(d, int | float | np.number):
+            raise ConfigurationError("robot.d", f"hand-point offset must be a number, got {d!r}")
         if not (np.isfinite(d) and d > 0):
             raise ConfigurationError("robot.d", f"hand-point offset must be > 0 m, got {d}")
-        des = np.asarray(desired, dtype=float).reshape(-1)
+        try:
+            des = np.asarray(desired, dtype=float).reshape(-1)
+        except (TypeError, ValueError):
+            raise ConfigurationError(
+                "desired",
+                f"{self.name} needs {self.nz} numbers {self.state_names}, got {desired!r}",
+            ) from None
         if des.shape != (self.nz,):
             raise ConfigurationError(
                 "formation", f"{self.name} needs {self.nz} desired values {self.state_names}"
@@ -169,9 +179,18 @@ class FormationModel(ABC):
                 raise ConfigurationError(
                     "desired", f"{state} is a separation and must be > 0 m, got {value:g}"
                 )
+        self._check_desired(des, float(d))
         self.d = float(d)
         self.desired = des
         self._build_functions()
+
+    def _check_desired(self, desired: NDArray[np.float64], d: float) -> None:
+        """Refuse a pattern no placement of the robots gives (a model's own rule; none here).
+
+        Raises:
+            ConfigurationError: The pattern cannot be held.
+        """
+        del desired, d  # the base model accepts every pattern its value checks pass
 
     # ----------------------------------------------------------------- sizes
     @property

@@ -7,10 +7,24 @@ Follower ``j`` keeps ``l_ij`` and ``psi_ij`` to the leader ``i``; follower ``k``
 from __future__ import annotations
 
 import casadi as ca
+import numpy as np
+from numpy.typing import NDArray
 
+from formation_mpc.core.errors import ConfigurationError
 from formation_mpc.formations.base import FormationModel, SymbolicParts, bearing_error
 
-__all__ = ["LLModel"]
+__all__ = ["LLModel", "l_jk_range"]
+
+
+def l_jk_range(l_ij: float, l_ik: float, d: float) -> tuple[float, float]:
+    """The values of ``l_jk`` some placement of the robots gives, ``(lo, hi)`` (m).
+
+    ``j``'s centre is its hand point less ``d`` along its heading, so as that heading turns
+    it lies ``|l_ij - d|`` to ``l_ij + d`` from the leader; ``k``'s hand point, ``l_ik``
+    from the leader, is then ``lo`` to ``hi`` from ``j``'s centre.
+    """
+    near, far = abs(l_ij - d), l_ij + d
+    return max(0.0, l_ik - far, near - l_ik), l_ik + far
 
 
 class LLModel(FormationModel):
@@ -25,6 +39,18 @@ class LLModel(FormationModel):
     n_followers = 2
     state_names = ("l_ij", "psi_ij", "l_ik", "l_jk")
     angle_states = (False, True, False, False)
+
+    def _check_desired(self, desired: NDArray[np.float64], d: float) -> None:
+        """Refuse an ``l_jk`` that no placement gives (:func:`l_jk_range`)."""
+        l_ij, _, l_ik, l_jk = (float(v) for v in desired)
+        lo, hi = l_jk_range(l_ij, l_ik, d)
+        slack = 1e-12 * (l_ij + l_ik + l_jk + d)
+        if not lo - slack <= l_jk <= hi + slack:
+            raise ConfigurationError(
+                "desired",
+                f"no placement of the robots gives l_jk = {l_jk:g} m with l_ij = {l_ij:g} m, "
+                f"l_ik = {l_ik:g} m and d = {d:g} m; allowed: {lo:.4g} <= l_jk <= {hi:.4g} m",
+            )
 
     def symbolic(
         self, leader: ca.SX, poses: ca.SX, leader_u: ca.SX, desired: ca.SX

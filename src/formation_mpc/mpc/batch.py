@@ -85,7 +85,7 @@ def step_many(
     packed = []
     for k, (c, x, track, nb) in enumerate(zip(controllers, poses, tracks, nbs, strict=True)):
         t0 = time.perf_counter()
-        packed.append(c._pack(x, track, nb, obstacles))
+        packed.append(c._pack(c._ahead(x), track, nb, obstacles))
         own_ms[k] = (time.perf_counter() - t0) * 1e3
     solved: list[_Solved | None] = [None] * n
     # By the fused step function itself (kept, so that its id is not reused meanwhile).
@@ -124,7 +124,7 @@ def step_many(
         s = solved[k]
         if s is None:
             s = c._solve(c._guess, packed[k])
-        command, info = c._conclude(packed[k], tracks[k], poses[k], s, t0, 0.0)
+        command, info = c._conclude(packed[k], s, t0, 0.0)
         info.solve_ms = own_ms[k] + (time.perf_counter() - t0) * 1e3
         out.append((command, info))
     return out

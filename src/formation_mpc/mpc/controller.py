@@ -46,8 +46,8 @@ from typing import Any, Protocol
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from formation_mpc.core.errors import ConfigurationError, LeaderError, SingularGeometryError
-from formation_mpc.core.robot import RobotSpec, arc_step
+from formation_mpc.core.errors import ConfigurationError, LeaderError
+from formation_mpc.core.robot import RobotSpec, arc_step, measured_poses, measured_time
 from formation_mpc.formations.base import FormationModel
 from formation_mpc.leaders.base import LeaderTrack
 from formation_mpc.mpc.certificate import (
@@ -62,6 +62,7 @@ from formation_mpc.mpc.problem import (
     Avoidance,
     MPCProblem,
     MPCSettings,
+    check_parts,
 )
 from formation_mpc.mpc.sqp import GaussNewtonSQP, SolveResult, StepResult, make_solver
 
@@ -168,9 +169,9 @@ class StepInfo:
         predicted_errors: Predicted formation errors at the interval ends, ``(N + 1, nz)``.
         plan: The optimised inputs, ``(N, nf, 2)``.
         fallback: Which fallback produced the command: ``""`` when the optimizer's plan did,
-            else ``"previous_plan"`` (the constructed plan of eq. 13 from the previous step),
-            ``"terminal_law"`` (the saturated terminal controller at the current state) or
-            ``"stop"`` (``v = 0, w = 0``), tried in that order.
+            else ``"previous_plan"`` (the constructed plan of eq. 13 from the previous step,
+            while it still starts with an interval the optimizer made: for at most ``N - 1``
+            steps in a row) or ``"stop"`` (``v = 0, w = 0``), tried in that order.
         extra: Other per-step facts (the first guess used).
         certificate: The stability theorem checked at this step (``None``: not checked).
     """
@@ -245,7 +246,8 @@ class FormationMPC:
             (default): the side the follower is on at its first step.
 
     Raises:
-        ConfigurationError: ``guess_law`` is neither, or a shared ``problem`` does not fit.
+        ConfigurationError: ``guess_law`` is neither, a shared ``problem`` does not fit,
+            a part is not of its type, or ``robot.d`` differs from the model's ``d``.
     """
 
     name = "mpc"
@@ -262,6 +264,7 @@ class FormationMPC:
         guess_law: str | None = None,
         side: int = 0,
     ) -> None:
+        check_parts(model, robot, settings, avoidance)
         if side not in (-1, 0, 1):
             raise ConfigurationError("side", f"must be -1, 0 or 1, got {side!r}")
         #: For a model with mirror-image slots (a team's l-l link): the side of its refs'
@@ -338,6 +341,8 @@ class FormationMPC:
         """Forget the warm start: the next guess is zero input (the paper's first guess)."""
         self._guess = np.zeros(self.problem.n_u)
         self._has_previous = False
+        #: Steps in a row whose command came from a fallback (see _previous_plan_left).
+        self._fallback_run = 0
         self._side_start = float(self.side)
         #: The plan applied at the last step, ``(N, nf, 2)`` (zeros before the first step).
         self.last_plan = np.zeros((self.problem.N, self.model.n_followers, 2))
@@ -359,8 +364,13 @@ class FormationMPC:
         return self._guess.reshape(self.problem.N, self.model.n_followers, 2).copy()
 
     def preview_times(self, t: float) -> NDArray[np.float64]:
-        """Times at which :meth:`step` needs the leader: the quadrature instants of ``[t, t+T]``."""
-        return t + self.problem.quad_offsets
+        """Times at which :meth:`step` needs the leader: the quadrature instants of the horizon.
+
+        The horizon is ``[t, t + T]``; with ``input_delay`` steps it begins when the command
+        of this step takes effect, ``input_delay`` steps after ``t``.
+        """
+        delay = int(self.settings.input_delay) * self.problem.dt
+        return t + delay + self.problem.quad_offsets
 
     def step(
         self, t: float, poses: ArrayLike, leader: LeaderPreview
@@ -381,24 +391,10 @@ class FormationMPC:
             LeaderError: ``leader.sample`` raised, or returned the wrong number of samples.
         """
         t_start = time.perf_counter()
-        nf = self.model.n_followers
-        poses_arr = np.asarray(poses, dtype=float)
-        if poses_arr.size != 3 * nf:
-            raise ConfigurationError(
-                "poses", f"expected shape ({nf}, 3) for {nf} follower(s), got {poses_arr.shape}"
-            )
-        poses_arr = poses_arr.reshape(nf, 3)
-        if self._in_flight:
-            # Commands already sent act first: plan from the poses they lead to.
-            for cmd in self._in_flight:
-                poses_arr = arc_step(poses_arr, cmd, self.problem.dt)
-            t = t + len(self._in_flight) * self.problem.dt
+        t = measured_time(t)
+        poses_arr = measured_poses(poses, self.model.n_followers)
         track = self._preview(leader, self.preview_times(t))
-        command, info = self.step_with_track(poses_arr, track, t_start)
-        if self._in_flight:
-            self._in_flight.popleft()
-            self._in_flight.append(command.copy())
-        return command, info
+        return self.step_with_track(poses_arr, track, t_start)
 
     def _preview(self, leader: LeaderPreview, times: NDArray[np.float64]) -> LeaderTrack:
         """The leader sampled at ``times``; a :class:`LeaderError` unless one sample per time."""
@@ -421,10 +417,26 @@ class FormationMPC:
             t_start: When the step began (for ``solve_ms``).
             neighbors: With avoidance: neighbours' predicted centres, ``(2N + 1, n, 2)``.
             obstacles: With avoidance: obstacles ``(m, 3)`` as ``x, y, radius``.
+
+        Raises:
+            ConfigurationError: ``poses`` is not ``n_followers`` poses, or the track or the
+                neighbours do not have the problem's number of instants.
         """
         t_start = time.perf_counter() if t_start is None else t_start
-        p = self._pack(poses, track, neighbors, obstacles)
-        return self._conclude(p, track, poses, self._solve(self._guess, p), t_start)
+        p = self._pack(self._ahead(poses), track, neighbors, obstacles)
+        command, info = self._conclude(p, self._solve(self._guess, p), t_start)
+        return command, info
+
+    def _ahead(self, poses: ArrayLike) -> NDArray[np.float64]:
+        """The measured poses checked, and where the commands in flight take them.
+
+        With ``input_delay``, the commands already sent act before this step's does: the
+        plan starts from the poses they lead to (exactly, on the unicycle model).
+        """
+        ahead = measured_poses(poses, self.model.n_followers)
+        for cmd in self._in_flight:
+            ahead = arc_step(ahead, cmd, self.problem.dt)
+        return ahead
 
     def _pack(
         self,
@@ -453,8 +465,6 @@ class FormationMPC:
     def _conclude(
         self,
         p: NDArray[np.float64],
-        track: LeaderTrack,
-        poses: NDArray[np.float64],
         solved: _Solved,
         t_start: float,
         solve_ms: float | None = None,
@@ -478,7 +488,7 @@ class FormationMPC:
                 fault = "solver_failed"
             elif budget is not None and res.solve_time > budget:
                 fault = "time_budget"
-            elif self._outside_region(res.h, REGION_FALLBACK_TOL) and self._has_previous:
+            elif self._outside_region(res.h, REGION_FALLBACK_TOL) and self._previous_plan_left():
                 # The optimised plan clearly leaves the terminal region: prefer the
                 # constructed plan of eq. 13 if that one keeps it. (Small violations of an
                 # unconverged plan are left alone: replaying old plans for them was seen to
@@ -488,7 +498,7 @@ class FormationMPC:
             if not fault:
                 plan = res.u.reshape(prob.N, nf, 2)
         if plan is None:
-            plan, fallback = self._fallback_plan(constructed, track, poses)
+            plan, fallback = self._fallback_plan(constructed)
             finished = self._finish(plan, p)
         elif finish_out is not None:  # the fused step already finished the optimised plan
             finished = self._store_finish(finish_out)
@@ -496,7 +506,11 @@ class FormationMPC:
             finished = self._finish(plan, p)
         self.last_plan = self.robot.saturate(plan)
         command = self.last_plan[0].copy()
+        if self._in_flight:  # sent now, it acts input_delay steps from now
+            self._in_flight.popleft()
+            self._in_flight.append(command.copy())
         self._has_previous = True
+        self._fallback_run = self._fallback_run + 1 if fallback else 0
         if finished is None:  # even the prediction failed (non-finite state): hold the plan
             pred_poses = np.full((prob.N + 1, nf, 3), np.nan)
             pred_err = np.full((prob.N + 1, self.model.nz), np.nan)
@@ -632,20 +646,21 @@ class FormationMPC:
     def _outside_region(h: NDArray[np.float64], tol: float = IN_REGION_TOL) -> bool:
         return bool(h.size) and not bool((h <= tol).all())
 
-    def _fallback_plan(
-        self, guess: NDArray[np.float64], track: LeaderTrack, poses: NDArray[np.float64]
-    ) -> tuple[NDArray[np.float64], str]:
-        """The documented order: previous constructed plan, terminal law, stop."""
+    def _previous_plan_left(self) -> bool:
+        """Whether the previous plan still has an interval the optimizer made to apply.
+
+        After ``j`` steps in a row whose command came from a fallback, the constructed plan
+        of eq. 13 starts with interval ``j + 1`` of the last optimised plan; from ``j = N -
+        1`` on it would only hold the terminal law's intervals, evaluated on predicted
+        states, which never drive a robot.
+        """
+        return self._has_previous and self._fallback_run < self.problem.N - 1
+
+    def _fallback_plan(self, guess: NDArray[np.float64]) -> tuple[NDArray[np.float64], str]:
+        """The documented order: the previous plan while it has optimised intervals, stop."""
         prob, nf = self.problem, self.model.n_followers
-        if self._has_previous and np.all(np.isfinite(guess)):
+        if self._previous_plan_left() and np.all(np.isfinite(guess)):
             return guess.reshape(prob.N, nf, 2).copy(), "previous_plan"
-        try:
-            u = self.model.terminal_control(track.poses[0], poses, self._K)
-            if np.all(np.isfinite(u)):
-                u = self.robot.saturate(u)
-                return np.repeat(u[None], prob.N, axis=0), "terminal_law"
-        except (SingularGeometryError, np.linalg.LinAlgError, ValueError, RuntimeError):
-            pass
         return np.zeros((prob.N, nf, 2)), "stop"
 
     def _finish(self, plan: NDArray[np.float64], p: NDArray[np.float64]) -> _Finished | None:

@@ -389,6 +389,35 @@ class Avoidance:
     far = 1.0e6
 
 
+def check_parts(model: object, robot: object, settings: object, avoidance: object = None) -> None:
+    """That the parts of a problem are of their kinds and agree on the hand point.
+
+    Raises:
+        ConfigurationError: A part of another type, or ``robot.d`` differing from the
+            model's ``d`` (the model's would be used, silently).
+    """
+    for field_name, value, kind in (
+        ("model", model, FormationModel),
+        ("robot", robot, RobotSpec),
+        ("settings", settings, MPCSettings),
+    ):
+        if not isinstance(value, kind):
+            raise ConfigurationError(
+                field_name, f"must be a {kind.__name__}, got a {type(value).__name__}"
+            )
+    if avoidance is not None and not isinstance(avoidance, Avoidance):
+        raise ConfigurationError(
+            "avoidance", f"must be an Avoidance or None, got a {type(avoidance).__name__}"
+        )
+    assert isinstance(model, FormationModel) and isinstance(robot, RobotSpec)
+    if abs(model.d - robot.d) > 1e-12 * max(model.d, robot.d):
+        raise ConfigurationError(
+            "robot.d",
+            f"{robot.d:g} m, but the model's hand point is {model.d:g} m from the centre; "
+            "give both the same d",
+        )
+
+
 class MPCProblem:
     """The paper's optimal control problem for one formation model, as CasADi functions.
 
@@ -442,6 +471,7 @@ class MPCProblem:
         compile: bool = True,
         avoidance: Avoidance | None = None,
     ) -> None:
+        check_parts(model, robot, settings, avoidance)
         settings.validate(model.nz)
         self.avoidance = avoidance
         self.model = model

@@ -43,6 +43,7 @@ from typing import Any, Literal, Self, TypeVar, overload
 import numpy as np
 import zenoh
 
+from formation_mpc.core.errors import ConfigurationError
 from formation_mpc.runtime._delay import DelayLine
 from formation_mpc.runtime.counters import Counters, TransportStats
 from formation_mpc.runtime.errors import TopicNameError, TransportError
@@ -88,7 +89,8 @@ class Transport:
 
     Raises:
         TopicNameError: ``layout``, ``domain_id``, ``namespace`` or ``node`` is invalid.
-        ValueError: ``mode``, ``drop``, ``latency_ms`` or the endpoints are invalid.
+        ConfigurationError: ``mode``, ``drop``, ``latency_ms`` or the endpoints are invalid
+            (a ``ValueError``).
         TransportError: Zenoh cannot open the session (e.g. the listen port is taken).
     """
 
@@ -113,17 +115,19 @@ class Transport:
         if isinstance(domain_id, bool) or not isinstance(domain_id, int) or domain_id < 0:
             raise TopicNameError(f"domain_id must be a non-negative integer, got {domain_id!r}")
         if mode not in ("peer", "client"):
-            raise ValueError(f"mode must be 'peer' or 'client', got {mode!r}")
+            raise ConfigurationError("mode", f"must be 'peer' or 'client', got {mode!r}")
         if not 0.0 <= float(drop) <= 1.0:
-            raise ValueError(f"drop must be a probability in [0, 1], got {drop!r}")
+            raise ConfigurationError("drop", f"must be a probability in [0, 1], got {drop!r}")
         if not 0.0 <= float(latency_ms) < float("inf"):
-            raise ValueError(f"latency_ms must be finite and non-negative, got {latency_ms!r}")
+            raise ConfigurationError(
+                "latency_ms", f"must be finite and non-negative, got {latency_ms!r}"
+            )
         connect_list = _endpoints(connect, "connect")
         if listen is None:
             listen = _DEFAULT_PEER_LISTEN if mode == "peer" else ()
         listen_list = _endpoints(listen, "listen")
         if mode == "client" and not connect_list:
-            raise ValueError("a zenoh client needs at least one 'connect' endpoint")
+            raise ConfigurationError("connect", "a zenoh client needs at least one endpoint")
 
         self.layout: Layout = layout
         self.domain_id = domain_id
@@ -307,7 +311,7 @@ class Transport:
             config.insert_json5("connect/endpoints", json.dumps(list(self.connect)))
             config.insert_json5("scouting/multicast/enabled", "false")
         except Exception as exc:
-            raise ValueError(f"invalid zenoh endpoints: {exc}") from exc
+            raise ConfigurationError("listen/connect", f"invalid zenoh endpoints: {exc}") from exc
         try:
             return zenoh.open(config)
         except Exception as exc:
@@ -353,9 +357,11 @@ class Transport:
 
 def _endpoints(endpoints: Sequence[str], what: str) -> tuple[str, ...]:
     if isinstance(endpoints, str):
-        raise ValueError(f"{what} must be a list of endpoints, got the string {endpoints!r}")
+        raise ConfigurationError(what, f"must be a list of endpoints, got the string {endpoints!r}")
     out = tuple(endpoints)
     for endpoint in out:
         if not isinstance(endpoint, str) or "/" not in endpoint:
-            raise ValueError(f"{what} endpoint must look like 'tcp/127.0.0.1:7447': {endpoint!r}")
+            raise ConfigurationError(
+                what, f"an endpoint must look like 'tcp/127.0.0.1:7447', got {endpoint!r}"
+            )
     return out

@@ -7,6 +7,7 @@ from typing import Any
 from formation_mpc.control.baselines import FeedbackLinearization
 from formation_mpc.control.registry import CONTROLLERS
 from formation_mpc.control.team import TeamMPC
+from formation_mpc.core.errors import ConfigurationError
 from formation_mpc.formations import FormationModel, make_model
 from formation_mpc.mpc import Avoidance, FormationMPC, MPCSettings
 from formation_mpc.scenarios.document import Scenario
@@ -52,7 +53,7 @@ def build_team_controller(
         **overrides: Settings in place of the scenario's (see :func:`build_settings`).
     """
     if kind != "mpc":
-        raise ValueError(f"controller: team scenarios run with 'mpc' only, got {kind!r}")
+        raise ConfigurationError("controller", f"team scenarios run with 'mpc' only, got {kind!r}")
     obstacles = scenario.obstacles_array()
     radius = scenario.safety_radius
     avoidance = None
