@@ -90,3 +90,46 @@ def test_a_team_takes_noise_and_lost_plans_and_keeps_its_commands_in_limits():
 def test_plan_loss_is_a_probability():
     with pytest.raises(ConfigurationError, match=r"disturbances\.plan_loss"):
         Disturbances(plan_loss=1.0)
+
+
+TIGHT_WEDGE = """
+name: tight-wedge
+model: team
+duration: 11.2
+robot: {d: 0.1, v_max: 0.8, w_max: pi/2}
+leader: {path: circle, center: [0, 0], radius: 3.0, rate: 0.1, phase: 0}
+pattern: {type: wedge, n: 6, spacing: 0.45, start_offset: [-0.5, 0]}
+safety_radius: 0.4
+disturbances: {seed: 1, pose_noise: [0.04, 0.02], plan_loss: 0.3, actuator_noise: [0.05, 0.1]}
+mpc: {horizon: 2.0, step: 0.2, max_iterations: 5, P: [0.5, 0.5], S: [1, 1], K: [0.8, 0.8],
+      terminal_region: true}
+"""
+
+
+def test_the_final_poses_are_checked_for_the_safety_radius_like_every_sample(tmp_path):
+    # Run so that this team's closest approach, a breach, falls on the final poses (11.2 s):
+    # measured, f4-f6 0.390 m there against at least 0.439 m at every earlier sample.
+    from formation_mpc.results.files import load_result, write_run
+    from formation_mpc.results.metrics import compute_metrics
+    from formation_mpc.results.warnings import closest_approach
+    from formation_mpc.scenarios import load_scenario_text
+    from formation_mpc.scenarios.building import build_team_controller
+
+    sc = load_scenario_text(TIGHT_WEDGE)
+    res = simulate(sc, build_team_controller(sc, workers=1))
+    c = res.follower_poses[:, :, :2]
+    gaps = np.linalg.norm(c[:, :, None] - c[:, None, :], axis=-1)
+    gaps[:, np.arange(c.shape[1]), np.arange(c.shape[1])] = np.inf
+    per_sample = gaps.min(axis=(1, 2))
+    assert len(res.diagnostics["min_separation"]) == len(res.times)
+    assert np.allclose(res.diagnostics["min_separation"], per_sample, rtol=0, atol=1e-12)
+    assert int(np.argmin(per_sample)) == len(res.times) - 1  # the case this test is for
+    closest = closest_approach(res)["robots"]
+    assert closest["distance"] == pytest.approx(per_sample[-1], abs=1e-12)
+    assert closest["time"] == pytest.approx(res.times[-1])
+    kinds = {w["kind"]: w for w in compute_metrics(res)["warnings"]}
+    assert kinds["safety_radius"]["time"] == pytest.approx(res.times[-1])
+    # The final value survives trajectory.csv.
+    write_run(res, tmp_path / "run")
+    again = load_result(tmp_path / "run")
+    assert np.allclose(again.diagnostics["min_separation"], per_sample, rtol=0, atol=1e-12)

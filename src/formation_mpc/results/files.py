@@ -32,7 +32,12 @@ from numpy.typing import NDArray
 
 from formation_mpc.core.errors import OutputError, ResultsError
 from formation_mpc.results.metrics import compute_metrics
-from formation_mpc.results.record import SimResult, TrajectoryTable, read_trajectory_table
+from formation_mpc.results.record import (
+    POSE_DIAGNOSTICS,
+    SimResult,
+    TrajectoryTable,
+    read_trajectory_table,
+)
 
 __all__ = [
     "MAX_POSE",
@@ -522,6 +527,8 @@ def _diagnostics(
         if c in known:
             continue
         raw = cells[:n_cmd]
+        if c in POSE_DIAGNOSTICS and len(cells) > n_cmd and cells[n_cmd] != "":
+            raw = cells[: n_cmd + 1]  # also measured at the final poses
         try:
             diagnostics[c] = [float(v) for v in raw]
         except ValueError:

@@ -4,7 +4,8 @@
 each follower (pose at ``t`` and the command applied over ``[t, t + step)``), then the
 formation states, then the controller's diagnostics. The last row, at the end of the run's
 whole steps (``t = duration`` on the step grid; see :func:`formation_mpc.sim.loop.run_steps`),
-holds the final poses and leaves the command and diagnostic cells empty.
+holds the final poses and leaves the command and diagnostic cells empty, except those
+measured on the poses (:data:`POSE_DIAGNOSTICS`), which it gives at the final poses.
 """
 
 from __future__ import annotations
@@ -23,6 +24,7 @@ from formation_mpc.core.errors import ResultsError
 
 __all__ = [
     "DIAGNOSTIC_COLUMNS",
+    "POSE_DIAGNOSTICS",
     "SimResult",
     "TrajectoryTable",
     "read_trajectory",
@@ -31,6 +33,10 @@ __all__ = [
 
 #: Diagnostic columns, in order, after the formation states (MPC issue).
 DIAGNOSTIC_COLUMNS = ("cost", "iterations", "status", "solve_ms", "terminal_ok")
+
+#: Diagnostics measured on the true poses, not made by a step: they have a value at every
+#: sample, the final poses included (``K + 1``), where the others have one per step (``K``).
+POSE_DIAGNOSTICS = ("min_separation", "min_clearance")
 
 
 @dataclass
@@ -54,7 +60,8 @@ class SimResult:
         states: ``(K + 1, nz)`` measured formation states.
         desired: ``(nz,)`` desired formation states.
         limits: ``{"v_min", "v_max", "w_max", "d"}`` of the followers.
-        diagnostics: Per-step diagnostic arrays of length ``K`` (``cost``, ``status``, ...).
+        diagnostics: Per-step diagnostic arrays of length ``K`` (``cost``, ``status``, ...);
+            those of :data:`POSE_DIAGNOSTICS`, ``K + 1`` (the final poses' last).
         status: ``"completed"``, ``"failed"`` or ``"interrupted"``.
         reason: Why a run stopped early (empty when completed).
         controller: Name of the controller that produced the commands.

@@ -7,7 +7,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from formation_mpc.results.record import DIAGNOSTIC_COLUMNS
+from formation_mpc.results.record import DIAGNOSTIC_COLUMNS, POSE_DIAGNOSTICS
 
 __all__ = ["RunLog"]
 
@@ -20,6 +20,7 @@ class RunLog:
         poses: Follower poses at each sample.
         commands: Commands applied over each completed step.
         diags: Diagnostic columns, one value per completed step.
+        final: The columns of ``POSE_DIAGNOSTICS`` at the final poses (set by the loop).
         status: ``"completed"``, ``"failed"`` or ``"interrupted"``.
         reason: Why the run stopped early.
     """
@@ -30,6 +31,7 @@ class RunLog:
         self.poses: list[NDArray[np.float64]] = []
         self.commands: list[NDArray[np.float64]] = []
         self.diags: dict[str, list[Any]] = {}
+        self.final: dict[str, Any] = {}
         self.status, self.reason = "completed", ""
 
     def sample(self, t: float, poses: NDArray[np.float64]) -> None:
@@ -63,7 +65,15 @@ class RunLog:
         return np.asarray(times), np.asarray([*self.poses[:n], poses.copy()])
 
     def diagnostics(self) -> dict[str, list[Any]]:
-        """Diagnostic columns, the documented ones first."""
+        """Diagnostic columns, the documented ones first.
+
+        A column of ``POSE_DIAGNOSTICS`` ends with its value at the final poses
+        (:attr:`final`), where one was measured.
+        """
         ordered = {c: self.diags[c] for c in DIAGNOSTIC_COLUMNS if c in self.diags}
         ordered.update({c: v for c, v in self.diags.items() if c not in ordered})
+        n = len(self.commands)
+        for c in POSE_DIAGNOSTICS:
+            if c in ordered and c in self.final and len(ordered[c]) == n:
+                ordered[c] = [*ordered[c], self.final[c]]
         return ordered

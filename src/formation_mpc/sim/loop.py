@@ -13,6 +13,7 @@ A run that fails or is interrupted midway returns what it computed, with ``statu
 
 from __future__ import annotations
 
+import contextlib
 import copy
 import math
 import sys
@@ -141,6 +142,9 @@ def run_closed_loop(
                 progress(k + 1, n_steps)
     except (KeyboardInterrupt, Exception) as exc:  # a stopped run keeps what it computed
         log.stopped(exc, k * step)
+    if probe is not None:  # the final poses are measured like every other sample
+        with contextlib.suppress(Exception):
+            log.final = probe(plant.poses)
 
     def build() -> SimResult:
         return record_run(
