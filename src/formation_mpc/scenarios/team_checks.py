@@ -19,6 +19,7 @@ from formation_mpc.core.errors import ConfigurationError
 from formation_mpc.formations.graph import LEADER, FormationGraph, graph_problems
 from formation_mpc.formations.patterns import make_pattern, pattern_slots
 from formation_mpc.leaders import Leader
+from formation_mpc.mpc.problem import Avoidance
 from formation_mpc.scenarios.fields import fmt, problem_error
 from formation_mpc.scenarios.followers import FollowerConfig, duplicate_names
 from formation_mpc.scenarios.leader import leader_of
@@ -265,22 +266,42 @@ def pattern_fits(pattern: PatternConfig | None, data: Mapping[str, Any]) -> Patt
 
 
 def safety_problem(scenario: Scenario, radius: float) -> tuple[str, str] | None:
-    """Two slots of the formation closer than the safety radius (they would fight)."""
+    """Two slots of the formation closer than the plans keep robots apart (they would fight).
+
+    The plans keep ``safety_radius`` plus :attr:`Avoidance.margin
+    <formation_mpc.mpc.Avoidance>` between centres, so two slots closer than that can never
+    both be held. The largest radius allowed is rounded down, so that it passes.
+    """
     graph = scenario.team_graph()
     slots = pattern_slots(graph, (0.0, 0.0, 0.0), scenario.robot.d)
-    clash = _closest_slots(slots, radius)
+    margin = Avoidance.margin
+    clash = _closest_slots(slots, radius + margin)
     if clash is None:
         return None
     i, j, gap = clash
     a, b = graph.names[j], graph.names[i]
     change = "pattern.spacing" if scenario.pattern is not None else f"{a}'s or {b}'s link"
+    largest = _rounded_down(gap - margin)
+    allowed = f"safety_radius <= {largest:.4g} m, or " if largest > 0 else ""
     return (
         "safety_radius",
         f"{a} and {b} would hold slots {gap:.4g} m apart (centres, in the formation's "
-        f"steady state, every robot heading as the leader), closer than safety_radius = "
-        f"{fmt(radius)} m: collision avoidance would fight the formation for good; "
-        f"allowed: safety_radius <= {gap:.4g} m, or widen {change}",
+        f"steady state, every robot heading as the leader), closer than the "
+        f"{fmt(radius + margin)} m the plans keep (safety_radius = {fmt(radius)} m plus a "
+        f"margin of {fmt(margin)} m): collision avoidance would fight the formation for good; "
+        f"allowed: {allowed}widen {change}",
     )
+
+
+def _rounded_down(x: float) -> float:
+    """``x`` to 4 significant digits, never above it (a limit quoted that still passes)."""
+    if not x > 0 or not math.isfinite(x):
+        return x
+    value = float(f"{x:.4g}")
+    if value > x:
+        unit = 10.0 ** (math.floor(math.log10(x)) - 3)
+        value = float(f"{math.floor(x / unit) * unit:.4g}")
+    return value
 
 
 def team_mpc(mpc: MpcConfig, data: Mapping[str, Any]) -> MpcConfig:
