@@ -390,6 +390,27 @@ def test_run_set_refuses_a_bad_value_naming_the_field(tmp_path, capsys, change, 
     assert not (out / "trajectory.csv").exists()
 
 
+def test_set_can_mend_a_file_refused_by_itself(tmp_path, capsys):
+    # The file alone is refused (robot.v_max); with the change set in it, it is valid.
+    from formation_mpc.scenarios import load_scenario
+
+    bad = tmp_path / "bad.yaml"
+    doc = load_scenario("paper-fig2").to_dict()
+    doc["robot"]["v_max"] = -1
+    doc["duration"] = 0.4
+    bad.write_text(yaml.safe_dump(doc))
+    out = tmp_path / "r"
+    assert main(["run", str(bad), "--out", str(out), "--quiet"]) == 2
+    assert "robot.v_max" in capsys.readouterr().err
+    argv = ["run", str(bad), "--out", str(out), "--quiet", "--set", "robot.v_max=0.8"]
+    assert main(argv) == 0
+    assert yaml.safe_load((out / "scenario.yaml").read_text())["robot"]["v_max"] == 0.8
+    # A change that mends nothing leaves the file's own problem, named as in the file.
+    assert main([*argv[:-1], "duration=0.6"]) == 2
+    err = capsys.readouterr().err
+    assert "robot.v_max" in err and "--set robot.v_max" not in err
+
+
 @pytest.mark.parametrize(
     ("change", "message"),
     [
@@ -481,7 +502,10 @@ def test_starts_inside_the_safety_radius_or_an_obstacles_clearance_are_noted(tmp
             {"name": "b", "pose": [-0.5, -0.05, 0], "leader": "leader", "l": 0.5, "psi": -2.5},
         ],
         "safety_radius": 0.3,
-        "obstacles": [{"center": [-0.5, 0.3], "radius": 0.15}],
+        "obstacles": [
+            {"center": [-0.5, 0.3], "radius": 0.15},
+            {"center": [-0.5, -0.3], "radius": 0.15},
+        ],
         "mpc": {"horizon": 2.0, "step": 0.2, "P": [0.5, 0.5], "S": [1, 1], "K": [0.8, 0.8]},
     }
     path = tmp_path / "s.yaml"
@@ -489,7 +513,11 @@ def test_starts_inside_the_safety_radius_or_an_obstacles_clearance_are_noted(tmp
     assert main(["validate", str(path)]) == 0
     err = capsys.readouterr().err
     assert "a and b start 0.150 m apart, inside safety_radius = 0.3 m" in err, err
-    assert "a starts 0.050 m from obstacles[0]'s edge, inside the clearance" in err, err
+    # every robot that starts inside is named, each with its nearest obstacle
+    assert (
+        "2 robot(s) start inside the clearance of half the safety radius (0.15 m): "
+        "a 0.050 m from obstacles[0]'s edge, b 0.100 m from obstacles[1]'s edge" in err
+    ), err
     # apart, and clear of the edge: no note
     doc["followers"][1]["pose"] = [-0.5, -0.4, 0]
     doc["obstacles"] = [{"center": [-0.5, 0.6], "radius": 0.15}]

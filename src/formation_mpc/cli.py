@@ -140,13 +140,19 @@ def _note_close_starts(sc: Scenario, source: str) -> None:
         )
     obst = sc.obstacles_array()
     if len(obst):
-        robot, o, edge = nearest_obstacle(poses, names, obst)
         need = 0.5 * radius
-        if edge < need:
+        inside = []  # (edge gap, robot, obstacle) of each robot that starts inside
+        for f, name in enumerate(names):
+            robot, o, edge = nearest_obstacle(poses[f : f + 1], [name], obst)
+            if edge < need:
+                inside.append((edge, robot, o))
+        if inside:
+            listed = ", ".join(
+                f"{r} {e:.3f} m from obstacles[{o}]'s edge" for e, r, o in inside[:5]
+            ) + (f" and {len(inside) - 5} more" if len(inside) > 5 else "")
             print(
-                f"note: {source}: {robot} starts {edge:.3f} m from obstacles[{o}]'s edge, "
-                f"inside the clearance of half the safety radius ({need:g} m): the run warns "
-                "of it at 0 s",
+                f"note: {source}: {len(inside)} robot(s) start inside the clearance of half "
+                f"the safety radius ({need:g} m): {listed}; the run warns of it at 0 s",
                 file=sys.stderr,
             )
 
@@ -289,18 +295,36 @@ def _overrides(pairs: Sequence[str]) -> dict[str, Any]:
 
 
 def _load_with_overrides(ref: str, pairs: Sequence[str] | None) -> Scenario:
-    """The scenario ``ref`` with the ``--set`` changes applied and validated like the file."""
-    sc = _load(ref)
+    """The scenario ``ref`` with the ``--set`` changes applied and validated like the file.
+
+    A file that is invalid by itself is validated with the changes set in it as written,
+    so that ``--set`` can mend it (``--set safety_radius=0.2`` for a radius it refuses).
+    """
     if not pairs:
-        return sc
+        return _load(ref)
+    changes = _overrides(pairs)
     try:
-        return sc.replace(_overrides(pairs))
+        sc = _load(ref)
+    except ScenarioError:
+        try:
+            return load_scenario(ref, changes)
+        except ScenarioError as exc:
+            raise _named_set_problem(exc, ref) from None
+    try:
+        return sc.replace(changes)
     except ScenarioError as exc:
-        if exc.source is not None:
-            raise
-        # A path that cannot be set names the option it came from, and the file.
-        problems = [(f if f.startswith("--set") else f"--set {f}", m) for f, m in exc.problems]
-        raise ScenarioError(problems, ref) from None
+        raise _named_set_problem(exc, ref) from None
+
+
+def _named_set_problem(exc: ScenarioError, ref: str) -> ScenarioError:
+    """A path that cannot be set names the option it came from, and the file.
+
+    Those come without a source; a scenario found invalid with the changes has its own.
+    """
+    if exc.source is not None:
+        return exc
+    problems = [(f if f.startswith("--set") else f"--set {f}", m) for f, m in exc.problems]
+    return ScenarioError(problems, ref)
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
@@ -493,7 +517,8 @@ def _add_run_parsers(sub: argparse._SubParsersAction, common: argparse.ArgumentP
         action="append",
         metavar="PATH=VALUE",
         help="change one value by its dotted path (mpc.horizon=1, followers[0].pose=[1,0,0]); "
-        "validated like the file; repeatable",
+        "validated like the file, together with it (so it can mend a file refused by "
+        "itself); repeatable",
     )
     s.set_defaults(func=_cmd_run)
 

@@ -74,6 +74,7 @@ section model; old files keep loading, and the error messages, suggestions and
 
 from __future__ import annotations
 
+import copy
 import re
 from collections.abc import Mapping
 from pathlib import Path
@@ -133,7 +134,7 @@ from formation_mpc.scenarios.team import (
     PatternConfig,
 )
 
-__all__ = ["Scenario", "validate_scenario"]
+__all__ = ["Scenario", "changed_document", "validate_scenario"]
 
 
 def _not_too_many_obstacles(
@@ -498,6 +499,24 @@ def _follower_dict(follower: dict[str, Any]) -> dict[str, Any]:
 
 
 _TOKEN = re.compile(r"\[(\d+)\]|([^.\[\]]+)")
+
+
+def changed_document(doc: Any, changes: Mapping[str, Any]) -> Any:
+    """A copy of a parsed scenario document with values set by dotted path.
+
+    As :meth:`Scenario.replace`, but on the document as written, before any validation: a
+    change can mend a file that is invalid without it. A document that is not a mapping
+    is returned as it is (its validation says so).
+
+    Raises:
+        ScenarioError: A path that cannot be set (naming the path).
+    """
+    if not isinstance(doc, dict):
+        return doc
+    out = copy.deepcopy(doc)
+    for key, value in changes.items():
+        _set_path(out, key, plain(value))
+    return out
 
 
 def _set_path(doc: dict[str, Any], key: str, value: Any) -> None:

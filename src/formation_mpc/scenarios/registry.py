@@ -19,7 +19,7 @@ from typing import Any
 import yaml
 
 from formation_mpc.core.errors import ScenarioError
-from formation_mpc.scenarios.document import Scenario, validate_scenario
+from formation_mpc.scenarios.document import Scenario, changed_document, validate_scenario
 
 __all__ = [
     "MAX_YAML_NODES",
@@ -171,7 +171,11 @@ def scenario_from_dict(
 
 
 def load_scenario_text(
-    text: str, source: str | None = None, *, base_dir: str | Path | None = None
+    text: str,
+    source: str | None = None,
+    *,
+    base_dir: str | Path | None = None,
+    changes: Mapping[str, Any] | None = None,
 ) -> Scenario:
     """Parse and validate scenario YAML text.
 
@@ -179,6 +183,8 @@ def load_scenario_text(
         text: The YAML text.
         source: Where it came from, for messages.
         base_dir: Folder that relative file names (``leader.file``) start from.
+        changes: Values set by dotted path in the parsed text before it is validated
+            (:func:`~formation_mpc.scenarios.document.changed_document`).
 
     Returns:
         The validated scenario.
@@ -197,11 +203,18 @@ def load_scenario_text(
         # PyYAML lets some bad scalars through as plain Python errors: the timestamp
         # 2024-13-01 raises ValueError, "!!timestamp 5" AttributeError.
         raise ScenarioError([("yaml", f"invalid YAML value: {exc}")], source) from None
+    if changes:
+        doc = changed_document(doc, changes)
     return validate_scenario(doc, source=source, base_dir=base_dir)
 
 
-def load_scenario_file(path: str | os.PathLike[str]) -> Scenario:
+def load_scenario_file(
+    path: str | os.PathLike[str], changes: Mapping[str, Any] | None = None
+) -> Scenario:
     """Load and validate a scenario YAML file; relative ``leader.file`` starts at its folder.
+
+    ``changes`` are set by dotted path before the file is validated (see
+    :func:`load_scenario_text`).
 
     Raises:
         ScenarioError: If the file cannot be read or is not a valid scenario.
@@ -215,7 +228,9 @@ def load_scenario_file(path: str | os.PathLike[str]) -> Scenario:
         ) from None
     except (OSError, UnicodeDecodeError) as exc:
         raise ScenarioError([("scenario", f"cannot read {file}: {exc}")], str(file)) from None
-    return load_scenario_text(text, source=str(file), base_dir=file.resolve().parent)
+    return load_scenario_text(
+        text, source=str(file), base_dir=file.resolve().parent, changes=changes
+    )
 
 
 def _data_folder() -> Traversable:
@@ -243,16 +258,21 @@ def _listing() -> str:
     return ", ".join(registered_names()) or "(none)"
 
 
-def _load_registered(name: str, entry: Traversable) -> Scenario:
+def _load_registered(
+    name: str, entry: Traversable, changes: Mapping[str, Any] | None = None
+) -> Scenario:
     source = f"{_DATA_PACKAGE.replace('.', '/')}/{_DATA_FOLDER}/{entry.name}"
-    return load_scenario_text(entry.read_text(encoding="utf-8"), source=source)
+    return load_scenario_text(entry.read_text(encoding="utf-8"), source=source, changes=changes)
 
 
-def load_scenario(name_or_path: str | os.PathLike[str]) -> Scenario:
+def load_scenario(
+    name_or_path: str | os.PathLike[str], changes: Mapping[str, Any] | None = None
+) -> Scenario:
     """A registered scenario by name (``"paper-fig2"``), or a scenario YAML file by path.
 
     A string that is a registered name loads that scenario; any other string, or a path
-    object, is read as a file.
+    object, is read as a file. ``changes`` are set by dotted path before it is validated
+    (see :func:`load_scenario_text`).
 
     Raises:
         ScenarioError: If the name is not registered and no such file exists (the message
@@ -261,7 +281,7 @@ def load_scenario(name_or_path: str | os.PathLike[str]) -> Scenario:
     if isinstance(name_or_path, str):
         files = _registered_files()
         if name_or_path in files:
-            return _load_registered(name_or_path, files[name_or_path])
+            return _load_registered(name_or_path, files[name_or_path], changes)
         looks_like_path = (
             any(sep in name_or_path for sep in ("/", os.sep))
             or name_or_path.endswith(_SUFFIXES)
@@ -280,7 +300,7 @@ def load_scenario(name_or_path: str | os.PathLike[str]) -> Scenario:
                 ],
                 name_or_path,
             )
-    return load_scenario_file(name_or_path)
+    return load_scenario_file(name_or_path, changes)
 
 
 def list_scenarios() -> list[tuple[str, str]]:
