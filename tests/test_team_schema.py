@@ -396,7 +396,7 @@ def test_bad_team_followers(followers: list[Any], field: str, fragment: str) -> 
         (
             {"followers": None, "pattern": {"type": "wege", "n": 3, "spacing": 0.5}},
             "pattern.type",
-            "unknown value str 'wege'; did you mean 'wedge'? (choose one of column, line, "
+            "unknown value 'wege'; did you mean 'wedge'? (choose one of column, line, "
             "wedge, diamond, circle-around)",
         ),
         (

@@ -165,7 +165,8 @@ def _convert(root: type[BaseModel], err: Mapping[str, Any]) -> list[tuple[str, s
         if isinstance(value, str) and choices_t:
             close = difflib.get_close_matches(value, list(choices_t), n=1, cutoff=0.6)
             hint = f"; did you mean {close[0]!r}?" if close else ""
-        return [(field, f"unknown value {describe(value)}{hint} (choose one of {listed})")]
+        shown = repr(value) if isinstance(value, str) else describe(value)
+        return [(field, f"unknown value {shown}{hint} (choose one of {listed})")]
     messages = {
         "missing": "missing required key",
         "model_type": f"expected a mapping of keys to values, got {describe(value)}",
