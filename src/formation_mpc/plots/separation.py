@@ -63,7 +63,7 @@ def draw_separation(axes: list[Axes], rows: list[str], result: SimResult) -> Non
             need = (0.0, "obstacle edge")
             if result.safety_radius is not None:
                 clearance = result.obstacle_clearance
-                need = (clearance, f"required {fmt(clearance)} m (half the safety radius)")
+                need = (clearance, f"required {fmt(clearance)} m (radius / 2)")
             _draw_row(
                 ax,
                 result,
@@ -109,6 +109,13 @@ def _draw_row(
             va="bottom",
             fontsize=SMALL,
             color=INK,
+            # readable where it lies over the curve
+            bbox={
+                "boxstyle": "round,pad=0.15",
+                "facecolor": "white",
+                "edgecolor": "none",
+                "alpha": 0.85,
+            },
         )
         lo = min(float(np.nanmin(values)), bound[0] if bound else np.inf)
         hi = float(np.nanmax(values))
