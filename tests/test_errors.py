@@ -436,3 +436,35 @@ def test_a_team_refuses_a_compensated_input_delay():
     with pytest.raises(ConfigurationError) as info:
         _two_robot_team(input_delay=1)
     assert info.value.field == "settings.input_delay"
+
+
+def test_an_endless_or_huge_file_is_refused_before_it_fills_the_memory(tmp_path):
+    # validate /dev/zero read until the kernel killed it at 24 GB.
+    from formation_mpc.scenarios import load_scenario
+    from formation_mpc.scenarios.registry import MAX_FILE_BYTES
+    from formation_mpc.sweeps.study import StudyError, load_study
+
+    big = tmp_path / "big.yaml"
+    big.write_bytes(b"#" * (MAX_FILE_BYTES + 1))
+    for path in ("/dev/zero", str(big)):
+        with pytest.raises(ScenarioError, match="holds more than 10 MB"):
+            load_scenario(path)
+        with pytest.raises(StudyError, match="holds more than 10 MB"):
+            load_study(path)
+
+
+def test_a_study_file_refuses_a_key_given_twice_and_names_itself_for_bytes(tmp_path):
+    from formation_mpc.sweeps.study import StudyError, load_study
+
+    twice = tmp_path / "twice.yaml"
+    twice.write_text(
+        "name: s\nbase: paper-fig2\naxes:\n  formation.l_ij: {values: [0.4]}\n"
+        "  formation.l_ij: {values: [0.6]}\n"
+    )
+    with pytest.raises(StudyError, match="duplicate key 'formation.l_ij'"):
+        load_study(twice)
+    binary = tmp_path / "b.yaml"
+    binary.write_bytes(b"\xa4\x00\xff")
+    with pytest.raises(StudyError, match="not UTF-8 text") as info:
+        load_study(binary)
+    assert str(binary) in str(info.value)

@@ -65,6 +65,12 @@ def _refused(tmp_path: Path, capsys, text: str, field: str) -> str:
         ("S: [1, 1]", "S: [1e300, 1]", "mpc.S[0]", "at most 1e+06"),
         ("terminal_region: true}", "terminal_region: true, input_delay: 1e7}", "mpc.input_delay",
          "allowed: 0 <= input_delay < 2"),
+        # Accepted, then nearly every step fell back (1e12), or the costs reached 1e238 and
+        # the robot never moved (1e300); 1e6 runs as before.
+        ("terminal_region: true}", "terminal_region: true, region_penalty: 1e12}",
+         "mpc.region_penalty", "at most 1e+06"),
+        ("terminal_region: true}", "terminal_region: true, rate_weight: [1e300, 0]}",
+         "mpc.rate_weight[0]", "at most 1e+06"),
     ],
 )  # fmt: skip
 def test_absurd_values_of_l_psi(tmp_path, capsys, old, new, field, fragment):

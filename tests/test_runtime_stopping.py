@@ -211,7 +211,11 @@ def test_faults_out_of_the_run_or_a_restart_without_a_kill_are_refused():
 
 @pytest.mark.parametrize(
     ("args", "field"),
-    [(["--domain-id", "-1"], "--domain-id"), (["--namespace", "x y"], "--namespace")],
+    [
+        (["--domain-id", "-1"], "--domain-id"),
+        (["--namespace", "x y"], "--namespace"),
+        (["--seed", "-1"], "--seed"),
+    ],
 )
 def test_a_bad_domain_id_or_namespace_is_refused_before_old_results_are_cleared(
     tmp_path, capsys, args, field
@@ -224,8 +228,9 @@ def test_a_bad_domain_id_or_namespace_is_refused_before_old_results_are_cleared(
     assert main(["launch", "team-paper-fig2", "--out", str(out), *args]) == 2
     assert capsys.readouterr().err.startswith(f"error: {field}: ")
     assert sorted(p.name for p in out.iterdir()) == ["metrics.json"]
+    bad = {"--domain-id": {"domain_id": -1}, "--namespace": {"namespace": "x y"}}
     with pytest.raises(ConfigurationError) as info:
-        NodeOptions(domain_id=-1) if field == "--domain-id" else NodeOptions(namespace="x y")
+        NodeOptions(**bad.get(field, {"seed": -1}))
     assert info.value.field == field
 
 

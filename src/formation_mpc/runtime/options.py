@@ -114,6 +114,11 @@ class NodeOptions:
             normalize_namespace(self.namespace)
         except TopicNameError as exc:
             raise ConfigurationError("--namespace", str(exc)) from None
+        seed = self.seed
+        if isinstance(seed, bool) or not isinstance(seed, int) or not 0 <= seed < 2**32:
+            raise ConfigurationError(
+                "--seed", f"must be a whole number in [0, 2**32), got {seed!r}"
+            )
         if not 0.0 <= self.drop < 1.0:
             raise ConfigurationError(
                 "--drop", f"must be a probability in [0, 1), got {self.drop!r}"

@@ -16,6 +16,7 @@ from formation_mpc.scenarios.fields import (
     CostWeight,
     Count,
     Number,
+    PositiveWeight,
     Section,
     StepDelay,
     at_most,
@@ -78,7 +79,7 @@ class MpcConfig(Section):
         warm_start: ``"best"`` (default) or ``"paper"`` (see :class:`MPCSettings`).
         input_delay: Whole steps between a command and its execution that the MPC predicts
             through, >= 0; default 0.
-        rate_weight: ``[r_v, r_w]`` weights of the input-rate penalty, >= 0; default
+        rate_weight: ``[r_v, r_w]`` weights of the input-rate penalty, 0 to 1e6; default
             ``[0, 0]`` (the paper's cost), for teams ``[0.1, 0.05]``.
         qp: The SQP's QP form: ``"auto"`` (default: dense up to
             :data:`~formation_mpc.mpc.problem.DENSE_MAX_INPUTS` inputs over the horizon,
@@ -87,7 +88,8 @@ class MpcConfig(Section):
             ``"auto"`` (default: ``"paper"``, eq. 13's terminal controller, up to 10
             intervals; ``"feedforward"`` beyond), ``"paper"`` or ``"feedforward"`` (see
             :attr:`MPCSettings.guess_law`).
-        region_penalty: The SQP's l1 penalty on terminal-region violation, > 0; default
+        region_penalty: The SQP's l1 penalty on terminal-region violation, > 0 and at most
+            1e6; default
             none: 10 up to 10 intervals, 1 beyond (see :attr:`MPCSettings.region_penalty`).
         start_factor: How many times lower the roll-out's merit must be for a step to start
             from it (``warm_start: best``), >= 1; default 10, for teams 1 (see
@@ -113,10 +115,10 @@ class MpcConfig(Section):
     solver: Solver = "sqp"
     warm_start: WarmStart = "best"
     input_delay: StepDelay = 0
-    rate_weight: Annotated[tuple[Number, Number], BeforeValidator(sequence)] = (0.0, 0.0)
+    rate_weight: Annotated[tuple[CostWeight, CostWeight], BeforeValidator(sequence)] = (0.0, 0.0)
     qp: QpForm = "auto"
     guess_law: GuessLaw = "auto"
-    region_penalty: Number | None = None
+    region_penalty: PositiveWeight | None = None
     start_factor: Number = 10.0
     escape: StrictBool = False
 

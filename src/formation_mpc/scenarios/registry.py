@@ -19,9 +19,11 @@ from typing import Any
 import yaml
 
 from formation_mpc.core.errors import ScenarioError
+from formation_mpc.core.textfile import FileTooLarge, read_text_limited
 from formation_mpc.scenarios.document import Scenario, changed_document, validate_scenario
 
 __all__ = [
+    "MAX_FILE_BYTES",
     "MAX_YAML_NODES",
     "list_scenarios",
     "load_scenario",
@@ -29,7 +31,12 @@ __all__ = [
     "load_scenario_text",
     "registered_names",
     "scenario_from_dict",
+    "strict_yaml",
 ]
+
+#: Largest scenario or study file read (bytes): far beyond any real one, so that a path to
+#: something endless (``/dev/zero``) is refused before it fills the memory.
+MAX_FILE_BYTES = 10_000_000
 
 _DATA_PACKAGE = "formation_mpc.scenarios"
 _DATA_FOLDER = "data"
@@ -151,6 +158,15 @@ def _yaml_problem(exc: yaml.YAMLError) -> str:
     return "invalid YAML: " + " ".join(text.split())
 
 
+def strict_yaml(text: str) -> Any:
+    """Parse YAML as scenario files are: safe, no key given twice, aliases bounded.
+
+    Raises:
+        yaml.YAMLError: Not YAML, a duplicate key, or aliases that expand too far.
+    """
+    return yaml.load(text, Loader=_StrictLoader)  # a SafeLoader subclass
+
+
 def scenario_from_dict(
     doc: Mapping[str, Any], source: str | None = None, *, base_dir: str | Path | None = None
 ) -> Scenario:
@@ -194,7 +210,7 @@ def load_scenario_text(
             mapping, or any validation problem.
     """
     try:
-        doc = yaml.load(text, Loader=_StrictLoader)  # a SafeLoader subclass
+        doc = strict_yaml(text)
     except yaml.YAMLError as exc:
         raise ScenarioError([("yaml", _yaml_problem(exc))], source) from None
     except RecursionError:
@@ -221,7 +237,22 @@ def load_scenario_file(
     """
     file = Path(path).expanduser()
     try:
-        text = file.read_text(encoding="utf-8")
+        text = read_text_limited(file, MAX_FILE_BYTES)
+    except FileTooLarge:
+        raise ScenarioError(
+            [
+                (
+                    "scenario",
+                    f"{file} holds more than {MAX_FILE_BYTES // 1_000_000} MB; a scenario "
+                    "file holds a few kB",
+                )
+            ],
+            str(file),
+        ) from None
+    except IsADirectoryError:
+        raise ScenarioError(
+            [("scenario", f"{file} is a folder, expected a YAML file")], str(file)
+        ) from None
     except FileNotFoundError:
         raise ScenarioError(
             [("scenario", f"no such file: {file}; registered scenarios: {_listing()}")], str(file)

@@ -47,8 +47,10 @@ from pydantic import (
 )
 
 from formation_mpc.core.errors import ScenarioError
+from formation_mpc.core.textfile import FileTooLarge, read_text_limited
 from formation_mpc.scenarios import parse_number
 from formation_mpc.scenarios.errors import type_message
+from formation_mpc.scenarios.registry import MAX_FILE_BYTES, strict_yaml
 
 __all__ = [
     "START_AXIS",
@@ -619,16 +621,30 @@ def load_study(path: str | Path) -> Study:
     p = Path(path)
     source = str(p)
     try:
-        text = p.read_text(encoding="utf-8")
+        text = read_text_limited(p, MAX_FILE_BYTES)
+    except FileTooLarge:
+        limit = MAX_FILE_BYTES // 1_000_000
+        raise StudyError(
+            [("study", f"the file holds more than {limit} MB; a study file holds a few kB")],
+            source,
+        ) from None
+    except IsADirectoryError:
+        raise StudyError([("study", "is a folder, expected a YAML file")], source) from None
     except OSError as exc:
         raise StudyError(
             [("study", f"cannot read the file: {exc.strerror or exc}")], source
         ) from None
+    except UnicodeDecodeError as exc:
+        raise StudyError(
+            [("study", f"not UTF-8 text (byte {exc.start}): is it a YAML file?")], source
+        ) from None
     try:
-        doc = yaml.safe_load(text)
+        doc = strict_yaml(text)
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
         where = f" (line {mark.line + 1})" if mark is not None else ""
         problem = getattr(exc, "problem", None) or str(exc)
         raise StudyError([("study", f"not valid YAML{where}: {problem}")], source) from None
+    except RecursionError:
+        raise StudyError([("study", "not valid YAML: nested too deeply")], source) from None
     return validate_study(doc, name=p.stem if _NAME.match(p.stem) else "study", source=source)
