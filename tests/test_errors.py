@@ -461,7 +461,7 @@ def test_a_study_file_refuses_a_key_given_twice_and_names_itself_for_bytes(tmp_p
         "name: s\nbase: paper-fig2\naxes:\n  formation.l_ij: {values: [0.4]}\n"
         "  formation.l_ij: {values: [0.6]}\n"
     )
-    with pytest.raises(StudyError, match="duplicate key 'formation.l_ij'"):
+    with pytest.raises(StudyError, match=r"duplicate key 'formation\.l_ij'"):
         load_study(twice)
     binary = tmp_path / "b.yaml"
     binary.write_bytes(b"\xa4\x00\xff")

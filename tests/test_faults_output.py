@@ -138,6 +138,41 @@ def test_disk_full_while_writing_the_trajectory(short, tmp_path, monkeypatch, ca
     assert not (out / "trajectory.csv").exists()  # and no half of one
 
 
+def test_a_failed_write_saves_the_run_elsewhere_and_says_where(
+    short, tmp_path, monkeypatch, capsys
+):
+    # The run had computed everything; a write into its folder failing lost all of it.
+    real = Path.write_bytes
+    out = tmp_path / "r"
+
+    def full_there(self, data):
+        if self.parent == out and self.name.startswith(".trajectory.csv."):
+            raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+        return real(self, data)
+
+    monkeypatch.setattr(Path, "write_bytes", full_there)
+    monkeypatch.setenv("TMPDIR", str(tmp_path / "spare"))
+    (tmp_path / "spare").mkdir()
+    import tempfile
+
+    monkeypatch.setattr(tempfile, "tempdir", None)  # TMPDIR is read again
+    assert _run(short, out) == 1
+    line = _one_error(capsys)
+    assert "trajectory.csv: no space left on the device; the run's files are in " in line
+    (spare,) = (tmp_path / "spare").iterdir()
+    assert str(spare) in line
+    assert json.loads((spare / "metrics.json").read_text())["status"] == "completed"
+    assert (spare / "trajectory.csv").is_file() and (spare / "scenario.yaml").is_file()
+
+
+def test_a_run_file_name_taken_by_a_folder_is_refused_before_the_run(short, tmp_path, capsys):
+    out = tmp_path / "r"
+    (out / "trajectory.csv").mkdir(parents=True)
+    assert _run(short, out) == 1
+    assert "trajectory.csv: is in the way, not a file" in _one_error(capsys)
+    assert not (out / "metrics.json").exists()
+
+
 def test_disk_full_while_drawing_keeps_the_run_and_says_so(short, tmp_path, monkeypatch, capsys):
     from matplotlib.figure import Figure
 

@@ -15,8 +15,10 @@ removed when this run starts writing, so they never mix.
 from __future__ import annotations
 
 import contextlib
+import shutil
 import signal
 import sys
+import tempfile
 import threading
 import time
 from collections.abc import Callable, Iterator
@@ -360,7 +362,10 @@ def _run_in(
             if close is not None:
                 close()
         folder.clear_previous()
-        metrics = write_run(result, folder.path, scenario.to_yaml())
+        try:
+            metrics = write_run(result, folder.path, scenario.to_yaml())
+        except OutputError as exc:
+            raise _saved_elsewhere(exc, result, scenario) from exc
         if stops.requested and result.status == "completed":
             metrics["status"] = "interrupted"
             metrics["reason"] = (
@@ -377,6 +382,24 @@ def _run_in(
         with stops.writing():
             write_metrics(folder.path, metrics)
     return result, metrics
+
+
+def _saved_elsewhere(exc: OutputError, result: SimResult, scenario: Scenario) -> OutputError:
+    """The run's files written to a new temporary folder when its own folder failed a write.
+
+    A write that fails after the run (a full disk, a file in the way) would otherwise lose
+    all it computed. Returns the error to raise: the first one, saying where the files are
+    now, or that they could not be saved there either.
+    """
+    spare: Path | None = None
+    try:
+        spare = Path(tempfile.mkdtemp(prefix=f"formation-mpc-{scenario.name}-"))
+        write_run(result, spare, scenario.to_yaml())
+    except (OSError, FormationMPCError) as again:
+        if spare is not None:
+            shutil.rmtree(spare, ignore_errors=True)
+        return OutputError(exc.path, f"{exc.problem} (nor could they be saved elsewhere: {again})")
+    return OutputError(exc.path, f"{exc.problem}; the run's files are in {spare}/ instead")
 
 
 def _draw(

@@ -285,6 +285,13 @@ def results_folder(path: str | Path, expected_bytes: int = 0) -> Iterator[Result
             lacks ``expected_bytes`` of free space, or another run holds it.
     """
     folder = check_output_folder(path, expected_bytes)
+    for name in RUN_FILES[:3]:  # those a run cannot do without (a figure's failure is noted)
+        if (folder / name).exists() and not (folder / name).is_file():
+            raise OutputError(
+                str(folder / name),
+                "is in the way, not a file: the run could not write it; remove it or "
+                "choose another --out",
+            )
     try:
         fd = os.open(folder, os.O_RDONLY | os.O_DIRECTORY)
     except OSError as exc:
