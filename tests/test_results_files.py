@@ -224,6 +224,30 @@ def test_a_status_that_is_not_a_string_names_the_field(tmp_path):
     assert err.path == str(path)
 
 
+@pytest.mark.parametrize(
+    ("key", "value", "match"),
+    [
+        # Each was an internal error in plot and animate (IndexError, AttributeError).
+        ("angle_states", [False], r"angle_states: expected 2 true/false values, got \[false\]"),
+        ("desired", [0.5], r"desired: expected 2 numbers, got \[0.5\]"),
+        ("desired", ["a", 1], r"desired: expected 2 numbers"),
+        ("links", "x", r'links: expected a list of links, got "x"'),
+        ("limits", {"v_max": "a"}, r"limits: expected numbers v_min, v_max, w_max and d"),
+        ("follower_names", 5, r"follower_names: expected a list of names, got 5"),
+        ("obstacles", [[1, 2]], r"obstacles: expected a list of \[x, y, radius\]"),
+        ("step", "0.2", r'step: expected a number > 0, got "0.2"'),
+    ],
+)
+def test_a_run_section_edited_out_of_shape_names_the_field(tmp_path, key, value, match):
+    write_run(_result(), tmp_path)
+    path = tmp_path / "metrics.json"
+    metrics = json.loads(path.read_text())
+    metrics["run"][key] = value
+    path.write_text(json.dumps(metrics))
+    err = _refused(tmp_path, rf"metrics\.json: run section: {match}")
+    assert err.path == str(path)
+
+
 def test_a_trajectory_that_is_not_utf8_names_the_byte_and_line(tmp_path):
     write_run(_result(), tmp_path)
     csv = tmp_path / "trajectory.csv"

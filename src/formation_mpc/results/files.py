@@ -424,7 +424,7 @@ def load_result(results_dir: str | Path) -> SimResult:
     values = _checked_numbers(csv_path, table, run)
     try:
         return _result_from(run, metrics, table.columns, values)
-    except (TypeError, ValueError) as exc:
+    except (TypeError, ValueError, KeyError, IndexError, AttributeError) as exc:
         raise ResultsError(
             str(folder), f"not a run written by 'formation-mpc run' ({exc})"
         ) from exc
@@ -445,12 +445,94 @@ def _read_metrics(path: Path) -> dict[str, Any]:
         raise ResultsError(str(path), f"run section: missing {', '.join(missing)}")
     if not run["follower_names"]:
         raise ResultsError(str(path), "run section: no follower_names")
+    problem = _run_section_problem(run)
+    if problem:
+        raise ResultsError(str(path), f"run section: {problem}")
     for key in _TEXT_KEYS:
         if key in metrics and not isinstance(metrics[key], str):
             got = json.dumps(metrics[key])
             got = got if len(got) <= 40 else got[:37] + "..."
             raise ResultsError(str(path), f"{key}: expected a string, got {got}")
     return metrics
+
+
+def _is_number(x: Any) -> bool:
+    return isinstance(x, int | float) and not isinstance(x, bool)
+
+
+def _shown(value: Any) -> str:
+    got = json.dumps(value)
+    return got if len(got) <= 40 else got[:37] + "..."
+
+
+def _run_section_problem(run: dict[str, Any]) -> str:
+    """What in ``metrics.json``'s ``run`` section is not as :func:`write_run` writes it."""
+    names, states = run["follower_names"], run["state_names"]
+    checks: list[tuple[str, bool, str]] = [
+        ("name", isinstance(run["name"], str), "a string"),
+        ("model", isinstance(run["model"], str), "a string"),
+        ("step", _is_number(run["step"]) and run["step"] > 0, "a number > 0"),
+        (
+            "follower_names",
+            isinstance(names, list) and all(isinstance(n, str) for n in names),
+            "a list of names",
+        ),
+        (
+            "state_names",
+            isinstance(states, list) and all(isinstance(n, str) for n in states),
+            "a list of names",
+        ),
+    ]
+    for key, ok, expected in checks:
+        if not ok:
+            return f"{key}: expected {expected}, got {_shown(run[key])}"
+    n = len(states)
+    angles, desired, limits = run["angle_states"], run["desired"], run["limits"]
+    if not (
+        isinstance(angles, list) and len(angles) == n and all(isinstance(a, bool) for a in angles)
+    ):
+        return f"angle_states: expected {n} true/false values, got {_shown(angles)}"
+    if not (isinstance(desired, list) and len(desired) == n and all(map(_is_number, desired))):
+        return f"desired: expected {n} numbers, got {_shown(desired)}"
+    if not (
+        isinstance(limits, dict)
+        and all(_is_number(limits.get(k)) for k in ("v_min", "v_max", "w_max", "d"))
+    ):
+        return f"limits: expected numbers v_min, v_max, w_max and d, got {_shown(limits)}"
+    optional: list[tuple[str, Any, str]] = [
+        (
+            "links",
+            lambda v: isinstance(v, list) and all(isinstance(x, dict) for x in v),
+            "a list of links",
+        ),
+        (
+            "obstacles",
+            lambda v: (
+                isinstance(v, list)
+                and all(isinstance(o, list) and len(o) == 3 and all(map(_is_number, o)) for o in v)
+            ),
+            "a list of [x, y, radius]",
+        ),
+        ("stage_weights", lambda v: isinstance(v, list) and all(map(_is_number, v)), "numbers"),
+        (
+            "state_followers",
+            lambda v: isinstance(v, list) and all(isinstance(x, str) for x in v),
+            "a list of names",
+        ),
+        ("safety_radius", lambda v: v is None or _is_number(v), "a number or null"),
+        (
+            "warned_spans",
+            lambda v: (
+                isinstance(v, list)
+                and all(isinstance(w, list) and len(w) == 2 and all(map(_is_number, w)) for w in v)
+            ),
+            "a list of [start, end]",
+        ),
+    ]
+    for key, ok_fn, expected in optional:
+        if key in run and not ok_fn(run[key]):
+            return f"{key}: expected {expected}, got {_shown(run[key])}"
+    return ""
 
 
 def _needed_columns(run: dict[str, Any]) -> list[str]:
