@@ -447,3 +447,30 @@ def test_importing_the_sweeps_loads_no_heavy_package():
         [sys.executable, "-c", code], capture_output=True, text=True, check=True, timeout=120
     )
     assert out.stdout.strip() == "[]"
+
+
+@pytest.mark.parametrize(
+    ("axes", "field", "other"),
+    [
+        # The runs used 0.4 and 0.3 while the mpc.P column said [0.5, 0.5].
+        ({"mpc.P": {"values": [[0.5, 0.5]]}, "mpc.P[0]": {"values": [0.4, 0.3]}},
+         "axes.mpc.P[0]", "axes.mpc.P"),
+        # The start axis won, and the table listed poses that never ran.
+        ({"followers[0].pose": {"values": [[1, 0, 0], [2, 0, 0]]},
+          "start": {"relative": {"x": {"values": [0.1]}, "y": {"values": [0]},
+                                 "theta": {"values": [0]}}}},
+         "axes.start", "axes.followers[0].pose"),
+        ({"formation": {"values": [{"l_ij": 0.5, "psi_ij": 3.1}]},
+          "formation.l_ij": {"values": [0.4]}},
+         "axes.formation.l_ij", "axes.formation"),
+    ],
+)  # fmt: skip
+def test_axes_that_set_the_same_value_are_refused(axes, field, other):
+    (problem,) = [p for p in problems(axes=axes) if p[0] == field]
+    assert f"sets what {other} sets" in problem[1]
+
+
+def test_axes_on_neighbouring_values_are_not_overlaps():
+    s = study(axes={"mpc.P[0]": {"values": [0.4]}, "mpc.P[1]": {"values": [0.3]},
+                    "mpc.horizon": {"values": [2.0]}, "mpc.step": {"values": [0.2]}})  # fmt: skip
+    assert s.grid_columns() == ["mpc.P[0]", "mpc.P[1]", "mpc.horizon", "mpc.step"]

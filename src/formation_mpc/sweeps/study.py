@@ -418,6 +418,51 @@ def _size_problems(study: Study) -> list[tuple[str, str]]:
     return []
 
 
+_TOKEN = re.compile(r"\[(\d+)\]|([A-Za-z_]\w*)")
+#: What the start axis (and the samples' start components) set: a follower's pose.
+_START_TOKENS: tuple[str | int, ...] = ("followers", -1, "pose")
+
+
+def _tokens(path: str) -> tuple[str | int, ...]:
+    """``mpc.P[0]`` as ``("mpc", "P", 0)``; the start axis as a follower's pose (-1: any)."""
+    if path == START_AXIS or path in START_SAMPLE_KEYS:
+        return _START_TOKENS
+    return tuple(int(i) if i else name for i, name in _TOKEN.findall(path))
+
+
+def _covers(a: tuple[str | int, ...], b: tuple[str | int, ...]) -> bool:
+    """Whether setting path ``a`` sets (some of) what path ``b`` sets: one leads the other."""
+    n = min(len(a), len(b))
+    return all(x == y or -1 in (x, y) for x, y in zip(a[:n], b[:n], strict=True))
+
+
+def _overlap_problems(study: Study) -> list[tuple[str, str]]:
+    """Two axes that set the same value: one would overwrite the other, unseen in the table.
+
+    ``mpc.P`` and ``mpc.P[0]`` overlap, and so do the start axis (or the samples' start
+    components) and a ``followers[i].pose`` axis; the start components among themselves do
+    not (each sets one part of the pose).
+    """
+    keys = [(f"axes.{k}", k) for k in study.axes]
+    if study.samples is not None:
+        keys += [(f"samples.axes.{k}", k) for k in study.samples.axes]
+    problems = []
+    for i, (field_a, a) in enumerate(keys):
+        for field_b, b in keys[:i]:
+            both_start = _tokens(a) == _tokens(b) == _START_TOKENS and a != b
+            if a == b or both_start:
+                continue  # the same key twice is refused elsewhere; start parts combine
+            if _covers(_tokens(a), _tokens(b)):
+                problems.append(
+                    (
+                        field_a,
+                        f"sets what {field_b} sets (one would overwrite the other, and the "
+                        "table would list values that never ran); keep one of them",
+                    )
+                )
+    return problems
+
+
 def _cross_problems(study: Study) -> list[tuple[str, str]]:
     """Problems between sections: paths, the start axis, sampled and gridded axes."""
     problems: list[tuple[str, str]] = []
@@ -454,6 +499,7 @@ def _cross_problems(study: Study) -> list[tuple[str, str]]:
                     f"{theirs!r} differs from axes.start.follower {start_spec.follower!r}",
                 )
             )
+    problems.extend(_overlap_problems(study))
     if len(set(study.controllers)) != len(study.controllers):
         problems.append(("controllers", "a controller is listed twice"))
     if not study.controllers:
