@@ -418,6 +418,10 @@ def test_set_can_mend_a_file_refused_by_itself(tmp_path, capsys):
         ("followers[-1].pose=[0, 0, 0]", "--set followers[-1].pose: cannot set: list items are "
          "counted from [0]"),
         ("mpc..horizon=1", "--set mpc..horizon: cannot set: an empty name between dots"),
+        # Each of these was applied as if well formed.
+        ("followers[0]]pose=[0, 0, 0]", "--set followers[0]]pose: cannot set: not a dotted path"),
+        ("followers[0]name=z", "--set followers[0]name: cannot set: not a dotted path"),
+        ("followers[00].pose=[0, 0, 0]", "--set followers[00].pose: cannot set: not a dotted"),
     ],
 )  # fmt: skip
 def test_a_set_path_that_cannot_be_set_names_the_file_and_the_option(tmp_path, capsys, change,

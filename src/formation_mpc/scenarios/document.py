@@ -519,6 +519,14 @@ def changed_document(doc: Any, changes: Mapping[str, Any]) -> Any:
     return out
 
 
+#: A dotted path as :meth:`Scenario.replace` takes it: names (or item numbers) joined by
+#: dots, each name with any ``[i]`` after it (no leading zeros, nothing between).
+_SET_PATH = re.compile(
+    r"^(?:[A-Za-z_][\w-]*|\d+)(?:\[(?:0|[1-9]\d*)\])*"
+    r"(?:\.(?:[A-Za-z_][\w-]*|\d+)(?:\[(?:0|[1-9]\d*)\])*)*$"
+)
+
+
 def _set_path(doc: dict[str, Any], key: str, value: Any) -> None:
     """Set ``value`` at the dotted path ``key`` of ``doc`` (``__`` also separates)."""
     dotted = key.replace("__", ".")
@@ -526,6 +534,10 @@ def _set_path(doc: dict[str, Any], key: str, value: Any) -> None:
         raise ScenarioError([(key, "cannot set: an empty name between dots")])
     if re.search(r"\[\s*-", dotted):
         raise ScenarioError([(key, "cannot set: list items are counted from [0]; no [-1]")])
+    if not _SET_PATH.match(dotted):
+        raise ScenarioError(
+            [(key, "cannot set: not a dotted path such as mpc.horizon or followers[0].pose")]
+        )
     tokens: list[str | int] = []
     for index, name in _TOKEN.findall(key.replace("__", ".")):
         if index:
