@@ -390,6 +390,20 @@ def test_run_set_refuses_a_bad_value_naming_the_field(tmp_path, capsys, change, 
     assert not (out / "trajectory.csv").exists()
 
 
+def test_the_paper_models_are_checked_for_feasibility_too(tmp_path, capsys):
+    # A leader faster than v_max allows the slot was accepted in silence for l-psi and l-l.
+    from formation_mpc.scenarios import load_scenario
+
+    for name in ("paper-fig2", "paper-fig9"):
+        assert main(["validate", name]) == 0
+        assert "warning" not in capsys.readouterr().err  # the paper's scenarios are feasible
+        slow = tmp_path / f"{name}-slow.yaml"
+        slow.write_text(load_scenario(name).replace({"robot.v_max": 0.1}).to_yaml())
+        assert main(["validate", str(slow)]) == 0
+        err = capsys.readouterr().err
+        assert "j would need v = " in err and "> v_max = 0.1 m/s" in err, err
+
+
 def test_set_can_mend_a_file_refused_by_itself(tmp_path, capsys):
     # The file alone is refused (robot.v_max); with the change set in it, it is valid.
     from formation_mpc.scenarios import load_scenario

@@ -81,16 +81,17 @@ def _load(ref: str) -> Scenario:
 
 
 def _warn_feasibility(sc: Scenario, source: str) -> int:
-    """Print where a team's pattern cannot be held along the leader's path; return the count.
+    """Print where the pattern cannot be held along the leader's path; return the count.
 
     Also notes a recorded leader that ends before the run (and its last horizon) does.
     """
     _note_recording_end(sc, source)
     _note_duration(sc, source)
-    if not sc.is_team:
-        return 0
-    _note_unused_avoidance(sc, source)
-    _note_close_starts(sc, source)
+    if sc.is_team:
+        _note_unused_avoidance(sc, source)
+        _note_close_starts(sc, source)
+    # The paper's models too: a leader faster than v_max, or turning faster than the
+    # pattern allows, was accepted in silence (none of the paper's scenarios is warned).
     warnings = sc.feasibility_warnings()
     for w in warnings:
         print(f"warning: {source}: {w.message}{_spans_note(w.spans)}", file=sys.stderr)
