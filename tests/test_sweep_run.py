@@ -3,6 +3,7 @@
 import argparse
 import math
 import shutil
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -428,3 +429,37 @@ def test_the_local_cluster_starts_its_workers_with_ctrl_c_ignored():
         signal.signal(signal.SIGINT, before)
     ControllerCachePlugin().setup(None)
     assert signal.getsignal(signal.SIGINT) is before
+
+
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [
+        # It named no option ("missing port number in address 'nonsense'").
+        (["--scheduler", "nonsense"], "--scheduler: expected [tcp://]HOST:PORT"),
+        # It waited 30 s for a scheduler at an address that cannot be one.
+        (["--scheduler", "tcp://999.1.1.1:8786"], "--scheduler: 999.1.1.1 is not an IPv4"),
+        (["--scheduler", "foo://h:1"], "--scheduler: unknown protocol 'foo'"),
+        # Ignored in silence.
+        (["--serial", "--workers", "2"], "--workers: applies to a run on Dask"),
+        (["--serial", "--scheduler", "tcp://127.0.0.1:8786"], "--scheduler: applies to a run"),
+        # The table went into the current folder.
+        (["--out", ""], "--out: an empty name"),
+    ],
+)
+def test_sweep_options_that_cannot_apply_are_refused_before_anything_runs(
+    tmp_path, capsys, monkeypatch, args, message
+):
+    from formation_mpc.cli import main
+
+    monkeypatch.chdir(tmp_path)
+    study = Path(__file__).parents[1] / "examples" / "studies" / "fig2-region.yaml"
+    assert main(["sweep", str(study), *args]) == 2
+    assert capsys.readouterr().err.startswith(f"error: {message}")
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_a_scheduler_address_of_the_right_form_passes():
+    from formation_mpc.apps.sweep import scheduler_problem
+
+    for ok in ("tcp://127.0.0.1:8786", "127.0.0.1:8786", "tls://sched.lab:8786", "inproc://x"):
+        assert scheduler_problem(ok) == "", ok

@@ -619,6 +619,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         print(STARTUP_INTERRUPTED, file=sys.stderr)
         return EXIT_INTERRUPTED
+    out = getattr(args, "out", None)
+    if isinstance(out, str) and not out.strip():
+        # An empty --out fell back to the default folder (or, for sweep, the current one).
+        print("error: --out: an empty name; give a path, or leave --out out", file=sys.stderr)
+        return EXIT_USAGE
     logging.basicConfig(level=logging.INFO, format="%(message)s", stream=sys.stderr)
     if args.debug:  # and the details the library logs (a failed QP's inputs, ...)
         logging.getLogger("formation_mpc").setLevel(logging.DEBUG)

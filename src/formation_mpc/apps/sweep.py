@@ -10,6 +10,8 @@ unreadable, a table that is not one) or a missing ``sweep`` extra, 130 when inte
 from __future__ import annotations
 
 import argparse
+import ipaddress
+import re
 import sys
 import traceback
 from collections.abc import Callable, Sequence
@@ -242,12 +244,51 @@ def run_study(
     )
 
 
-def _cmd_sweep(args: argparse.Namespace) -> int:
+#: Protocols of a Dask scheduler's address (``tcp://`` when none is given).
+_DASK_PROTOCOLS = ("tcp", "tls", "ws", "wss", "ucx", "inproc")
+
+
+def scheduler_problem(address: str) -> str:
+    """What is wrong with the form of a Dask scheduler's address, or ``""``.
+
+    ``[PROTOCOL://]HOST:PORT`` (``inproc://`` takes any name); an IP address must be one.
+    Whether a scheduler answers there is found when the study connects.
+    """
+    proto, sep, rest = address.partition("://")
+    if not sep:
+        proto, rest = "tcp", address
+    if proto not in _DASK_PROTOCOLS:
+        return f"unknown protocol {proto!r}; one of {', '.join(_DASK_PROTOCOLS)}"
+    if proto == "inproc":
+        return ""
+    host, colon, port = rest.rpartition(":")
+    if not colon or not host or not port.isdigit() or not 0 < int(port) <= 65535:
+        return f"expected [tcp://]HOST:PORT such as tcp://127.0.0.1:8786, got {address!r}"
+    if re.fullmatch(r"[0-9.]+", host):
+        try:
+            ipaddress.IPv4Address(host)
+        except ValueError:
+            return f"{host} is not an IPv4 address"
+    return ""
+
+
+def _usage_problem(args: argparse.Namespace) -> str:
+    """An option that cannot apply, or whose value is malformed (``"--option: why"``)."""
     if args.workers is not None and args.workers < 1:
-        print("error: --workers: must be >= 1", file=sys.stderr)
-        return EXIT_USAGE
+        return "--workers: must be >= 1"
     if args.batch_size is not None and args.batch_size < 1:
-        print("error: --batch-size: must be >= 1", file=sys.stderr)
+        return "--batch-size: must be >= 1"
+    if args.serial and (args.scheduler is not None or args.workers is not None):
+        given = "--scheduler" if args.scheduler is not None else "--workers"
+        return f"{given}: applies to a run on Dask; --serial runs in this process"
+    if args.scheduler is not None and (problem := scheduler_problem(args.scheduler)):
+        return f"--scheduler: {problem}"
+    return ""
+
+
+def _cmd_sweep(args: argparse.Namespace) -> int:
+    if problem := _usage_problem(args):
+        print(f"error: {problem}", file=sys.stderr)
         return EXIT_USAGE
     try:
         summary = run_study(
