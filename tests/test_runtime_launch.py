@@ -347,6 +347,14 @@ def test_faults_and_launch_options_are_checked():
         NodeOptions(clock="fast")  # type: ignore[arg-type]
     with pytest.raises(ConfigurationError):
         NodeOptions(rate=0.0)
+    # --rate paces the real clock; with the lock step it was ignored in silence.
+    with pytest.raises(ConfigurationError, match="give --clock real") as info:
+        NodeOptions(rate=2.0)
+    assert info.value.field == "--rate"
+    for bad in ("j@nan", "j@inf"):
+        with pytest.raises(ConfigurationError) as info:
+            parse_fault(bad, "--kill")
+        assert info.value.field == "--kill"
     scenario = load_scenario("paper-fig2")
     with pytest.raises(ConfigurationError, match="not a follower"):
         launch(scenario, Path("unused"), kills=[Fault("nobody", 1.0)])

@@ -115,8 +115,8 @@ def cmd_launch(args: argparse.Namespace) -> int:
     scenario = load_scenario(args.scenario)
     out = Path(args.out) if args.out else Path("results") / f"{scenario.name}-launch"
     options = _options(args)
-    kills = [parse_fault(x) for x in args.kill]
-    restarts = [parse_fault(x) for x in args.restart]
+    kills = [parse_fault(x, "--kill") for x in args.kill]
+    restarts = [parse_fault(x, "--restart") for x in args.restart]
     stops = StopRequests.active()
     # Signals are counted, not raised, while the launch runs: it polls them and, stopped,
     # has the plant hand over its log and the recorder write it before it ends the rest.

@@ -85,19 +85,21 @@ class Fault:
     t: float
 
 
-def parse_fault(text: str) -> Fault:
-    """Parse ``ROBOT@T`` (e.g. ``f3@20``).
+def parse_fault(text: str, option: str = "fault") -> Fault:
+    """Parse ``ROBOT@T`` (e.g. ``f3@20``); ``option`` names it in the error (``--kill``).
 
     Raises:
-        ConfigurationError: Not of that form.
+        ConfigurationError: Not of that form, or a time that is not a finite number >= 0.
     """
     robot, sep, when = text.partition("@")
     try:
         t = float(when)
     except ValueError:
         t = float("nan")
-    if not sep or not robot or not t >= 0.0:
-        raise ConfigurationError("fault", f"expected ROBOT@SECONDS such as f3@20, got {text!r}")
+    if not sep or not robot or not 0.0 <= t < float("inf"):
+        raise ConfigurationError(
+            option, f"expected ROBOT@SECONDS such as f3@20 (a time >= 0), got {text!r}"
+        )
     return Fault(robot, t)
 
 

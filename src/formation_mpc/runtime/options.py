@@ -99,6 +99,11 @@ class NodeOptions:
             raise ConfigurationError("--clock", f"one of {', '.join(CLOCKS)}, got {self.clock!r}")
         if not self.rate > 0.0 or self.rate == float("inf"):
             raise ConfigurationError("--rate", f"must be a positive number, got {self.rate!r}")
+        if self.rate != 1.0 and self.clock != "real":
+            raise ConfigurationError(
+                "--rate",
+                f"paces the real clock: give --clock real with it (the clock is {self.clock})",
+            )
         if not self.wait_s > 0.0:
             raise ConfigurationError(
                 "--wait", f"must be a positive number of s, got {self.wait_s!r}"
