@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -468,3 +470,19 @@ def test_a_study_file_refuses_a_key_given_twice_and_names_itself_for_bytes(tmp_p
     with pytest.raises(StudyError, match="not UTF-8 text") as info:
         load_study(binary)
     assert str(binary) in str(info.value)
+
+
+def test_a_base_60_number_is_not_taken_for_a_number(tmp_path):
+    # YAML 1.1 reads 1:30 as 90: a duration of 1:30 ran 90 s.
+    from formation_mpc.scenarios import load_scenario_text
+    from formation_mpc.scenarios.registry import strict_yaml
+
+    assert strict_yaml("a: 1:30") == {"a": "1:30"}
+    assert strict_yaml("a: [90, 1.5, -2, .5, 0x1f, .inf]") == {
+        "a": [90, 1.5, -2, 0.5, 31, float("inf")]
+    }
+    text = Path(__file__).parents[1] / "src/formation_mpc/scenarios/data/paper-fig2.yaml"
+    changed = text.read_text().replace("duration: 40.0", "duration: 1:30")
+    assert "duration: 1:30" in changed
+    with pytest.raises(ScenarioError, match="duration: invalid expression '1:30'"):
+        load_scenario_text(changed)

@@ -68,6 +68,7 @@ from formation_mpc.scenarios import (
     list_scenarios,
     load_scenario,
 )
+from formation_mpc.scenarios.registry import strict_yaml
 from formation_mpc.sim.loop import run_steps
 
 __all__ = ["main"]
@@ -287,7 +288,7 @@ def _overrides(pairs: Sequence[str]) -> dict[str, Any]:
             problems.append(("--set", f"expected PATH=VALUE (e.g. mpc.horizon=1), got {pair!r}"))
             continue
         try:
-            changes[path.strip()] = yaml.safe_load(text) if text.strip() else None
+            changes[path.strip()] = strict_yaml(text) if text.strip() else None
         except yaml.YAMLError as exc:
             problems.append((f"--set {path.strip()}", f"not a YAML value: {exc}".splitlines()[0]))
     if problems:

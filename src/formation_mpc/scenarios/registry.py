@@ -92,8 +92,46 @@ def _too_large(node: yaml.Node, sizes: dict[int, int], aliases: bool) -> str:
     return f"the document {how}{where}; a scenario holds a few hundred"
 
 
+#: YAML 1.1's implicit int and float forms as PyYAML resolves them, less base 60.
+_NUMBER_FORMS = {
+    "tag:yaml.org,2002:int": re.compile(
+        r"""^(?:[-+]?0b[0-1_]+
+            |[-+]?0[0-7_]+
+            |[-+]?(?:0|[1-9][0-9_]*)
+            |[-+]?0x[0-9a-fA-F_]+)$""",
+        re.X,
+    ),
+    "tag:yaml.org,2002:float": re.compile(
+        r"""^(?:[-+]?(?:[0-9][0-9_]*)\.[0-9_]*(?:[eE][-+][0-9]+)?
+            |\.[0-9][0-9_]*(?:[eE][-+][0-9]+)?
+            |[-+]?\.(?:inf|Inf|INF)
+            |\.(?:nan|NaN|NAN))$""",
+        re.X,
+    ),
+}
+
+
+def _without_base_60(
+    resolvers: dict[Any, list[tuple[str, re.Pattern[str]]]],
+) -> dict[Any, list[tuple[str, re.Pattern[str]]]]:
+    """YAML 1.1's implicit resolvers less its base-60 numbers (``1:30`` read as 90).
+
+    A base-60 number is nearly always a slip (a time written as minutes, or a colon for a
+    dot); read as text instead, the field's check refuses it as not a number.
+    """
+    return {
+        first: [(tag, _NUMBER_FORMS.get(tag, pattern)) for tag, pattern in entries]
+        for first, entries in resolvers.items()
+    }
+
+
 class _StrictLoader(yaml.SafeLoader):
-    """PyYAML's safe loader, refusing a key given twice and aliases that expand too far."""
+    """PyYAML's safe loader, refusing a key given twice and aliases that expand too far.
+
+    Base-60 numbers (``1:30``) are read as text (see :func:`_without_base_60`).
+    """
+
+    yaml_implicit_resolvers = _without_base_60(yaml.SafeLoader.yaml_implicit_resolvers)
 
     def compose_document(self) -> yaml.Node:
         """The document's node graph, refused if its aliases expand past the limit."""
