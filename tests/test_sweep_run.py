@@ -463,3 +463,16 @@ def test_a_scheduler_address_of_the_right_form_passes():
 
     for ok in ("tcp://127.0.0.1:8786", "127.0.0.1:8786", "tls://sched.lab:8786", "inproc://x"):
         assert scheduler_problem(ok) == "", ok
+
+
+def test_a_folder_another_study_or_run_writes_into_is_refused(tmp_path, capsys):
+    # Two sweeps into one --out both ran the same rows; one into a run's folder mixed files.
+    from formation_mpc.cli import main
+    from formation_mpc.results.files import results_folder
+
+    study = Path(__file__).parents[1] / "examples" / "studies" / "fig2-region.yaml"
+    with results_folder(tmp_path / "held"):
+        assert main(["sweep", str(study), "--serial", "--out", str(tmp_path / "held")]) == 1
+    err = capsys.readouterr().err
+    assert "another run" in err and "is writing into this folder" in err, err
+    assert not (tmp_path / "held" / "study.json").exists()

@@ -19,7 +19,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from formation_mpc.core.errors import ResultsError
+from formation_mpc.core.errors import OutputError, ResultsError
 from formation_mpc.plots.study import plot_heatmaps, plot_region, plot_share
 from formation_mpc.sweeps import (
     DaskOptions,
@@ -316,6 +316,9 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     except MissingSweepExtraError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return EXIT_USAGE
+    except OutputError as exc:  # the folder cannot take the study (as for run: status 1)
+        print(f"error: {exc}", file=sys.stderr)
+        return EXIT_FAILED
     except KeyboardInterrupt as exc:
         kept = str(exc) if isinstance(exc, StudyInterrupted) else "the finished batches are kept"
         print(f"interrupted: {kept}; rerun to go on", file=sys.stderr)

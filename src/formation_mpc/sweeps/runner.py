@@ -18,7 +18,7 @@ from pathlib import Path
 from typing import Any
 
 from formation_mpc.core.errors import ResultsError
-from formation_mpc.results.files import atomic_write_text
+from formation_mpc.results.files import atomic_write_text, results_folder
 from formation_mpc.scenarios import Scenario
 from formation_mpc.sweeps.cells import Cell, build_cells, load_base
 from formation_mpc.sweeps.engine import DaskOptions, Unit, batches, run_dask, run_serial, units_of
@@ -218,10 +218,27 @@ def run_prepared(
 
     Raises:
         StudyError: The folder holds rows of another base scenario or duration.
+        OutputError: The folder cannot be written, or another study or run is writing
+            into it (an advisory lock, as a run's).
         ResultsError: The folder holds rows that cannot be reused: its ``study.json`` is
             missing or unreadable, or a table or part file is not a readable table. Nothing
             in the folder is changed then.
     """
+    with results_folder(out_dir):  # one study, or run, writes into a folder at a time
+        return _run_held(prepared, out_dir, dask, batch_size, csv, progress, echo, on_batch)
+
+
+def _run_held(
+    prepared: PreparedStudy,
+    out_dir: Path,
+    dask: DaskOptions | None,
+    batch_size: int | None,
+    csv: bool,
+    progress: Progress | None,
+    echo: Callable[[str], None],
+    on_batch: Callable[[Sequence[Unit], list[dict[str, Any]]], None] | None,
+) -> StudyRun:
+    """The body of :func:`run_prepared` once the folder is held."""
     t0 = time.perf_counter()
     meta = _check_folder(prepared, out_dir)
     study = prepared.study
