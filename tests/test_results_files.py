@@ -91,6 +91,12 @@ def test_write_then_load_round_trips(tmp_path):
 def test_missing_file_is_file_not_found(tmp_path):
     with pytest.raises(FileNotFoundError, match=r"trajectory\.csv"):
         load_result(tmp_path)
+    # A missing folder, or a file, said "no trajectory.csv" too.
+    with pytest.raises(FileNotFoundError, match=r"nothere: no such folder$"):
+        load_result(tmp_path / "nothere")
+    (tmp_path / "f.txt").write_text("x")
+    with pytest.raises(FileNotFoundError, match=r"f\.txt: a file, not a results folder$"):
+        load_result(tmp_path / "f.txt")
 
 
 @pytest.mark.parametrize(

@@ -396,6 +396,10 @@ def load_result(results_dir: str | Path) -> SimResult:
             column.
     """
     folder = Path(results_dir)
+    if not folder.exists():
+        raise FileNotFoundError(f"{folder}: no such folder")
+    if not folder.is_dir():
+        raise FileNotFoundError(f"{folder}: a file, not a results folder")
     csv_path, json_path = folder / "trajectory.csv", folder / "metrics.json"
     for f in (csv_path, json_path):
         if not f.is_file():
