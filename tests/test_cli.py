@@ -402,6 +402,12 @@ def test_the_paper_models_are_checked_for_feasibility_too(tmp_path, capsys):
         assert main(["validate", str(slow)]) == 0
         err = capsys.readouterr().err
         assert "j would need v = " in err and "> v_max = 0.1 m/s" in err, err
+    # and the run records the warned span, judged as a team's are
+    out = tmp_path / "slow-run"
+    assert main(["run", str(slow), "--out", str(out), "--quiet", "--set", "duration=2"]) == 0
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert metrics["run"]["warned_spans"] == [[0.0, 2.0]]
+    assert metrics["recovery"] is not None
 
 
 def test_set_can_mend_a_file_refused_by_itself(tmp_path, capsys):

@@ -486,3 +486,22 @@ def test_a_base_60_number_is_not_taken_for_a_number(tmp_path):
     assert "duration: 1:30" in changed
     with pytest.raises(ScenarioError, match="duration: invalid expression '1:30'"):
         load_scenario_text(changed)
+
+
+def test_a_team_names_parts_of_the_wrong_type():
+    from formation_mpc.control.team import TeamMPC
+    from formation_mpc.formations.graph import FormationGraph, Link
+    from formation_mpc.mpc import MPCSettings
+
+    graph = FormationGraph((Link("a", ("leader",), "l-psi", (0.5, np.pi)),))
+    for args, field in (
+        ((graph, RobotSpec(), {"horizon": 2.0}), "settings"),
+        ((graph, {"d": 0.1}, MPCSettings()), "robot"),
+    ):
+        with pytest.raises(ConfigurationError) as info:
+            TeamMPC(*args, compile=False, workers=1)
+        assert info.value.field == field
+    team = _two_robot_team()
+    poses = np.array([[-0.6, 0.0, 0.0], [-1.2, 0.0, 0.0]])
+    with pytest.raises(ConfigurationError, match="must map follower names to plans"):
+        team.step(0.0, poses, Line(heading=0.0, speed=0.2), plans=[np.zeros((10, 2))])

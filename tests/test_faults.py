@@ -134,7 +134,7 @@ def test_real_time_budget_too_small():
     infos = run_steps(ctrl, 3)
     assert all(i.iterations == 0 for i in infos)
     assert all("time_budget" in i.status for i in infos)
-    assert infos[1].fallback == "previous_plan"
+    assert [i.fallback for i in infos] == ["stop"] * 3  # no plan was ever optimised
 
 
 def test_plan_leaving_the_region_is_replaced_by_the_constructed_plan():
@@ -278,3 +278,11 @@ def test_baseline_refuses_gains_it_cannot_use(K):
     with pytest.raises(ConfigurationError) as err:
         FeedbackLinearization(LPsiModel(0.1, [0.5, np.pi]), ROBOT, K)
     assert err.value.field == "mpc.K"
+
+
+def test_no_plan_ever_optimised_stays_a_stop():
+    # With every solve failing from the first step, the shifted "previous plan" is only
+    # the stop's zeros: it was reported as previous_plan for N - 2 steps after the stop.
+    ctrl = controller(max_solve_time=1e-9)
+    fallbacks = [i.fallback for i in run_steps(ctrl, 14)]
+    assert fallbacks == ["stop"] * 14

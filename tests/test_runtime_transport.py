@@ -341,11 +341,18 @@ def test_publish_needs_bytes() -> None:
         ({"latency_ms": -1.0}, ValueError),
         ({"listen": "tcp/127.0.0.1:0"}, ValueError),  # a string, not a list
         ({"connect": ["127.0.0.1"]}, ValueError),
+        # A plain ValueError or TypeError that named nothing.
+        ({"drop": "x"}, ValueError),
+        ({"drop": None}, ValueError),
+        ({"latency_ms": "a"}, ValueError),
     ],
 )
 def test_invalid_options_are_refused(options: dict[str, Any], error: type[Exception]) -> None:
-    with pytest.raises(error):
+    from formation_mpc.core.errors import FormationMPCError
+
+    with pytest.raises(error) as info:
         Transport(**options)
+    assert isinstance(info.value, FormationMPCError)  # each names the option
 
 
 def test_taken_port_is_a_transport_error(hub: tuple[Transport, str]) -> None:

@@ -211,6 +211,15 @@ class TeamMPC:
         workers: int | None = None,
         followers: Collection[str] | None = None,
     ) -> None:
+        for name, value, kind in (
+            ("graph", graph, FormationGraph),
+            ("robot", robot, RobotSpec),
+            ("settings", settings, MPCSettings),
+        ):
+            if not isinstance(value, kind):
+                raise ConfigurationError(
+                    name, f"must be a {kind.__name__}, got a {type(value).__name__}"
+                )
         if avoidance_order not in AVOIDANCE_ORDERS:
             raise ConfigurationError(
                 "avoidance_order", f"one of {', '.join(AVOIDANCE_ORDERS)}, got {avoidance_order!r}"
@@ -541,6 +550,10 @@ class TeamMPC:
             ConfigurationError: A plan of a robot not in the team, of the wrong shape or
                 not numbers, or no plan of a robot that one of ``stepped`` follows.
         """
+        if not isinstance(plans, Mapping):
+            raise ConfigurationError(
+                "plans", f"must map follower names to plans, got a {type(plans).__name__}"
+            )
         out: dict[str, NDArray[np.float64]] = {}
         for name, plan in plans.items():
             if name not in self._index:

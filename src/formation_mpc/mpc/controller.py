@@ -509,7 +509,9 @@ class FormationMPC:
         if self._in_flight:  # sent now, it acts input_delay steps from now
             self._in_flight.popleft()
             self._in_flight.append(command.copy())
-        self._has_previous = True
+        # Whether an optimised plan was ever applied: the previous plan after a stop with
+        # none before it is only zeros, and not "previous_plan".
+        self._has_previous = self._has_previous or not fallback
         self._fallback_run = self._fallback_run + 1 if fallback else 0
         if finished is None:  # even the prediction failed (non-finite state): hold the plan
             pred_poses = np.full((prob.N + 1, nf, 3), np.nan)

@@ -413,7 +413,7 @@ def check_parts(model: object, robot: object, settings: object, avoidance: objec
     if abs(model.d - robot.d) > 1e-12 * max(model.d, robot.d):
         raise ConfigurationError(
             "robot.d",
-            f"{robot.d:g} m, but the model's hand point is {model.d:g} m from the centre; "
+            f"{robot.d!r} m, but the model's hand point is {model.d!r} m from the centre; "
             "give both the same d",
         )
 

@@ -33,6 +33,7 @@ from __future__ import annotations
 
 import json
 import logging
+import numbers
 import threading
 import zlib
 from collections import Counter
@@ -116,6 +117,9 @@ class Transport:
             raise TopicNameError(f"domain_id must be a non-negative integer, got {domain_id!r}")
         if mode not in ("peer", "client"):
             raise ConfigurationError("mode", f"must be 'peer' or 'client', got {mode!r}")
+        for option, value in (("drop", drop), ("latency_ms", latency_ms)):
+            if isinstance(value, bool) or not isinstance(value, numbers.Real):
+                raise ConfigurationError(option, f"must be a number, got {value!r}")
         if not 0.0 <= float(drop) <= 1.0:
             raise ConfigurationError("drop", f"must be a probability in [0, 1], got {drop!r}")
         if not 0.0 <= float(latency_ms) < float("inf"):

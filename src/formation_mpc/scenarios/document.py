@@ -376,11 +376,9 @@ class Scenario(Section):
 
         From :meth:`feasibility_warnings` over ``[0, duration]`` (default the scenario's
         own); spans less than :data:`~formation_mpc.results.criteria.WARNED_MERGE` apart are
-        one, and times are rounded to the nanosecond. Empty for the paper's models and for
-        a team whose formation can be held all along.
+        one, and times are rounded to the nanosecond. Empty for a formation that can be
+        held all along (each of the paper's scenarios).
         """
-        if not self.is_team:
-            return []
         merged = warned_spans(self.feasibility_warnings(duration), gap=WARNED_MERGE)
         return [[round(a, 9), round(b, 9)] for a, b in merged]
 

@@ -49,7 +49,7 @@ def simulate(
         if isinstance(controller, str)
         else controller
     )
-    return closed_loop(
+    result = closed_loop(
         model=model,
         robot=scenario.robot_spec(),
         leader=scenario.build_leader(),
@@ -63,6 +63,15 @@ def simulate(
         progress=progress,
         disturbances=disturbances,
     )
+    return _with_warned_spans(result, scenario, duration)
+
+
+def _with_warned_spans(result: SimResult, scenario: Scenario, duration: float | None) -> SimResult:
+    """The run with the feasibility check's warned spans (clipped to its end) recorded."""
+    if len(result.times):
+        spans = scenario.warned_spans(scenario.duration if duration is None else duration)
+        result.warned_spans = clip_spans(spans, float(result.times[-1]))
+    return result
 
 
 def _simulate_team_scenario(
@@ -90,7 +99,4 @@ def _simulate_team_scenario(
         safety_radius=scenario.safety_radius,
         disturbances=build_disturbances(scenario) if disturbances is None else disturbances,
     )
-    if len(result.times):
-        spans = scenario.warned_spans(scenario.duration if duration is None else duration)
-        result.warned_spans = clip_spans(spans, float(result.times[-1]))
-    return result
+    return _with_warned_spans(result, scenario, duration)

@@ -446,6 +446,8 @@ def _overlap_problems(study: Study) -> list[tuple[str, str]]:
     keys = [(f"axes.{k}", k) for k in study.axes]
     if study.samples is not None:
         keys += [(f"samples.axes.{k}", k) for k in study.samples.axes]
+    # a malformed path is refused by itself (_cross_problems), not once more here
+    keys = [(f, k) for f, k in keys if k == START_AXIS or k in START_SAMPLE_KEYS or _PATH.match(k)]
     problems = []
     for i, (field_a, a) in enumerate(keys):
         for field_b, b in keys[:i]:
