@@ -356,8 +356,9 @@ def test_faults_and_launch_options_are_checked():
             parse_fault(bad, "--kill")
         assert info.value.field == "--kill"
     scenario = load_scenario("paper-fig2")
-    with pytest.raises(ConfigurationError, match="not a follower"):
+    with pytest.raises(ConfigurationError, match="not a follower") as info:
         launch(scenario, Path("unused"), kills=[Fault("nobody", 1.0)])
+    assert info.value.field == "--kill"  # it said "fault"
     lossy = load_scenario("team-wedge-10").replace({"disturbances.plan_loss": 0.1})
     with pytest.raises(ConfigurationError, match="plan_loss"):
         launch(lossy, Path("unused"))

@@ -476,3 +476,22 @@ def test_a_folder_another_study_or_run_writes_into_is_refused(tmp_path, capsys):
     err = capsys.readouterr().err
     assert "another run" in err and "is writing into this folder" in err, err
     assert not (tmp_path / "held" / "study.json").exists()
+
+
+def test_a_run_and_a_study_do_not_share_a_folder(tmp_path, capsys):
+    # A run into a finished study's folder (or a study into a run's) mixed their files.
+    from formation_mpc.cli import main
+
+    study = Path(__file__).parents[1] / "examples" / "studies" / "fig2-region.yaml"
+    done = tmp_path / "study"
+    done.mkdir()
+    (done / "study.json").write_text("{}")
+    assert main(["run", "paper-fig2", "--out", str(done), "--quiet"]) == 1
+    assert "holds a study's results (study.json)" in capsys.readouterr().err
+    assert sorted(p.name for p in done.iterdir()) == ["study.json"]
+    ran = tmp_path / "run"
+    ran.mkdir()
+    (ran / "trajectory.csv").write_text("t\n")
+    assert main(["sweep", str(study), "--serial", "--out", str(ran)]) == 1
+    assert "holds a run's results (trajectory.csv)" in capsys.readouterr().err
+    assert sorted(p.name for p in ran.iterdir()) == ["trajectory.csv"]

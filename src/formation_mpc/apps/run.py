@@ -324,6 +324,10 @@ def run_one(
         OutputError: If the folder cannot take the run (at the door) or a write fails.
         KeyboardInterrupt: If stopped before the first step (nothing is written).
     """
+    if (Path(out_dir) / "study.json").exists():
+        raise OutputError(
+            str(out_dir), "holds a study's results (study.json); choose another --out"
+        )
     with contextlib.ExitStack() as stack:
         folder = stack.enter_context(results_folder(out_dir, _expected_bytes(scenario)))
         stops = stack.enter_context(StopRequests.active() if stops is None else stops)

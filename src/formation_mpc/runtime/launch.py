@@ -265,7 +265,7 @@ def _check_faults(scenario: Any, kills: list[Fault], restarts: list[Fault]) -> d
         for fault in faults:
             if fault.robot not in node_of:
                 raise ConfigurationError(
-                    "fault",
+                    option,
                     f"{fault.robot!r} is not a follower; choose one of {', '.join(node_of)}",
                 )
             if fault.t >= duration:

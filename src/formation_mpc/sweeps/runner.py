@@ -17,7 +17,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from formation_mpc.core.errors import ResultsError
+from formation_mpc.core.errors import OutputError, ResultsError
 from formation_mpc.results.files import atomic_write_text, results_folder
 from formation_mpc.scenarios import Scenario
 from formation_mpc.sweeps.cells import Cell, build_cells, load_base
@@ -224,6 +224,10 @@ def run_prepared(
             missing or unreadable, or a table or part file is not a readable table. Nothing
             in the folder is changed then.
     """
+    if (out_dir / "trajectory.csv").exists() and not (out_dir / "study.json").exists():
+        raise OutputError(
+            str(out_dir), "holds a run's results (trajectory.csv); choose another --out"
+        )
     with results_folder(out_dir):  # one study, or run, writes into a folder at a time
         return _run_held(prepared, out_dir, dask, batch_size, csv, progress, echo, on_batch)
 
