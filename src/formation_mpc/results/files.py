@@ -520,8 +520,10 @@ def _run_section_problem(run: dict[str, Any]) -> str:
         ("stage_weights", lambda v: isinstance(v, list) and all(map(_is_number, v)), "numbers"),
         (
             "state_followers",
-            lambda v: isinstance(v, list)
-            and all(isinstance(x, int) and not isinstance(x, bool) and x >= 0 for x in v),
+            lambda v: (
+                isinstance(v, list)
+                and all(isinstance(x, int) and not isinstance(x, bool) and x >= 0 for x in v)
+            ),
             "a list of follower indices",
         ),
         ("safety_radius", lambda v: v is None or _is_number(v), "a number or null"),
