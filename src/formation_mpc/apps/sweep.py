@@ -10,8 +10,6 @@ unreadable, a table that is not one) or a missing ``sweep`` extra, 130 when inte
 from __future__ import annotations
 
 import argparse
-import ipaddress
-import re
 import sys
 import traceback
 from collections.abc import Callable, Sequence
@@ -19,6 +17,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from formation_mpc.core.addresses import dotted_host_problem
 from formation_mpc.core.errors import OutputError, ResultsError
 from formation_mpc.plots.study import plot_heatmaps, plot_region, plot_share
 from formation_mpc.sweeps import (
@@ -264,12 +263,7 @@ def scheduler_problem(address: str) -> str:
     host, colon, port = rest.rpartition(":")
     if not colon or not host or not port.isdigit() or not 0 < int(port) <= 65535:
         return f"expected [tcp://]HOST:PORT such as tcp://127.0.0.1:8786, got {address!r}"
-    if re.fullmatch(r"[0-9.]+", host):
-        try:
-            ipaddress.IPv4Address(host)
-        except ValueError:
-            return f"{host} is not an IPv4 address"
-    return ""
+    return dotted_host_problem(host) or ""
 
 
 def _usage_problem(args: argparse.Namespace) -> str:

@@ -39,7 +39,7 @@ from formation_mpc.control.tracks import (
     nearest_rows_of_many,
     plan_tracks,
 )
-from formation_mpc.core.errors import ConfigurationError
+from formation_mpc.core.errors import ConfigurationError, check_kinds
 from formation_mpc.core.robot import RobotSpec, measured_poses, measured_time
 from formation_mpc.formations import DistanceDistanceModel, LPsiModel
 from formation_mpc.formations.graph import LEADER, FormationGraph
@@ -211,15 +211,11 @@ class TeamMPC:
         workers: int | None = None,
         followers: Collection[str] | None = None,
     ) -> None:
-        for name, value, kind in (
+        check_kinds(
             ("graph", graph, FormationGraph),
             ("robot", robot, RobotSpec),
             ("settings", settings, MPCSettings),
-        ):
-            if not isinstance(value, kind):
-                raise ConfigurationError(
-                    name, f"must be a {kind.__name__}, got a {type(value).__name__}"
-                )
+        )
         if avoidance_order not in AVOIDANCE_ORDERS:
             raise ConfigurationError(
                 "avoidance_order", f"one of {', '.join(AVOIDANCE_ORDERS)}, got {avoidance_order!r}"

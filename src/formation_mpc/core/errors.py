@@ -21,6 +21,7 @@ __all__ = [
     "SingularGeometryError",
     "SolverError",
     "UsageError",
+    "check_kinds",
 ]
 
 
@@ -124,3 +125,17 @@ class OutputError(FormationMPCError, OSError):
 
 class ExternalToolError(FormationMPCError, RuntimeError):
     """An external program the package runs (``ffmpeg``) is missing or failed."""
+
+
+def check_kinds(*parts: tuple[str, object, type]) -> None:
+    """Each ``(name, value, kind)``: ``value`` is a ``kind``, else a :class:`ConfigurationError`.
+
+    For the parts a constructor is given (``("settings", settings, MPCSettings)``): the
+    error names the argument and the two types, where using it would raise an
+    ``AttributeError`` far from the call.
+    """
+    for name, value, kind in parts:
+        if not isinstance(value, kind):
+            raise ConfigurationError(
+                name, f"must be a {kind.__name__}, got a {type(value).__name__}"
+            )

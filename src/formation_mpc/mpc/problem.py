@@ -28,7 +28,7 @@ import casadi as ca
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from formation_mpc.core.errors import ConfigurationError
+from formation_mpc.core.errors import ConfigurationError, check_kinds
 from formation_mpc.core.robot import RobotSpec, arc_step_sym
 from formation_mpc.formations.base import FormationModel, check_stability_condition
 from formation_mpc.mpc.codegen import CompileInfo, compile_functions
@@ -396,15 +396,11 @@ def check_parts(model: object, robot: object, settings: object, avoidance: objec
         ConfigurationError: A part of another type, or ``robot.d`` differing from the
             model's ``d`` (the model's would be used, silently).
     """
-    for field_name, value, kind in (
+    check_kinds(
         ("model", model, FormationModel),
         ("robot", robot, RobotSpec),
         ("settings", settings, MPCSettings),
-    ):
-        if not isinstance(value, kind):
-            raise ConfigurationError(
-                field_name, f"must be a {kind.__name__}, got a {type(value).__name__}"
-            )
+    )
     if avoidance is not None and not isinstance(avoidance, Avoidance):
         raise ConfigurationError(
             "avoidance", f"must be an Avoidance or None, got a {type(avoidance).__name__}"

@@ -9,6 +9,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Literal, get_args
 
+from formation_mpc.core.addresses import dotted_host_problem
 from formation_mpc.core.errors import ConfigurationError
 from formation_mpc.runtime.errors import TopicNameError
 from formation_mpc.runtime.keys import Layout, normalize_namespace
@@ -183,12 +184,8 @@ def endpoint_problem(endpoint: str) -> str:
         except ValueError:
             return f"{host} is not an IPv6 address"
         return ""
-    if re.fullmatch(r"[0-9.]+", host):
-        try:
-            ipaddress.IPv4Address(host)
-        except ValueError:
-            return f"{host} is not an IPv4 address"
-        return ""
+    if (problem := dotted_host_problem(host)) is not None:
+        return problem
     if not _HOSTNAME.fullmatch(host):
         return f"{host!r} is not a host name or an IP address"
     return ""
