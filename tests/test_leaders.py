@@ -436,9 +436,13 @@ def test_csv_missing_column_names_file_and_column(tmp_path: Path) -> None:
     ("text", "pattern"),
     [
         ("t,x,y\n0,0,0\n1,1,1\n2,2,2\n", r"leader\.t: needs at least 4 samples, got 3"),
-        ("t,x,y\n0,0,0\n1,1,1\n1,2,2\n3,3,3\n", r"leader\.t: must be strictly increasing"),
+        (
+            "t,x,y\n0,0,0\n1,1,1\n1,2,2\n3,3,3\n",
+            r"line 4, column 't': 1 s does not come after 1 s \(line 3\); the times must increase",
+        ),
         ("t,x,y\n0,0,0\n1,1,1\n2,oops,2\n3,3,3\n", r"line 4, column 'x': not a number: 'oops'"),
-        ("t,x,y\n0,0,0\n1,1,nan\n2,2,2\n3,3,3\n", r"leader\.y: must be finite"),
+        # named by its line, as a cell of text is (it said "at index 1")
+        ("t,x,y\n0,0,0\n1,1,nan\n2,2,2\n3,3,3\n", r"line 3, column 'y': must be finite, got 'nan'"),
         ("", r"is empty"),
         ("t,x,x,y\n0,0,0,0\n", r"column 'x' repeated"),
     ],

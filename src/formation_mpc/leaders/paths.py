@@ -532,12 +532,27 @@ class RecordedPath(Leader):
             for name, col in index.items():
                 cell = row[col].strip() if col < len(row) else ""
                 try:
-                    data[name].append(float(cell))
+                    value = float(cell)
                 except ValueError:
                     raise ConfigurationError(
                         "leader.file",
                         f"{where}: line {lineno}, column {name!r}: not a number: {cell!r}",
                     ) from None
+                if not math.isfinite(value):  # named by its line, as a cell of text is
+                    raise ConfigurationError(
+                        "leader.file",
+                        f"{where}: line {lineno}, column {name!r}: must be finite, got {cell!r}",
+                    )
+                data[name].append(value)
+        lines = [lineno for lineno, _ in rows[1:]]
+        t = data["t"]
+        for k in range(1, len(t)):
+            if not t[k] > t[k - 1]:  # named by its line too, not only as "t"
+                raise ConfigurationError(
+                    "leader.file",
+                    f"{where}: line {lines[k]}, column 't': {t[k]:g} s does not come after "
+                    f"{t[k - 1]:g} s (line {lines[k - 1]}); the times must increase",
+                )
         try:
             return cls(t=tuple(data["t"]), x=tuple(data["x"]), y=tuple(data["y"]))
         except ConfigurationError as err:
