@@ -127,3 +127,15 @@ def test_a_team_table_shows_the_closest_obstacle_edge_and_says_what_its_columns_
     # without obstacles, no such column
     plain = _table("t", "mpc", 0, [{**row("clean", 0.5, 0.2), "min_clearance": None}])
     assert "closest obstacle edge" not in plain
+
+
+def test_a_run_too_short_for_the_delayed_cases_is_refused(tmp_path):
+    # A 1-step run ran its "input delay 1 step" cases, whose commands never take effect.
+    from formation_mpc.apps.robustness import robustness_table
+    from formation_mpc.core.errors import ConfigurationError
+
+    short = load_scenario("paper-fig2").replace({"duration": 0.2})
+    with pytest.raises(ConfigurationError, match=r"give at least 0\.4 s") as info:
+        robustness_table(short, tmp_path / "r")
+    assert info.value.field == "duration"
+    assert not (tmp_path / "r").exists()

@@ -11,6 +11,7 @@ from typing import Any
 import numpy as np
 
 from formation_mpc.apps.run import StopRequests, stop_reason
+from formation_mpc.core.errors import ConfigurationError
 from formation_mpc.results.criteria import SETTLING_RULE
 from formation_mpc.results.files import atomic_write_text, results_folder
 from formation_mpc.results.metrics import compute_metrics
@@ -19,6 +20,7 @@ from formation_mpc.scenarios import Scenario
 from formation_mpc.scenarios.building import build_controller, build_team_controller
 from formation_mpc.scenarios.simulation import simulate
 from formation_mpc.sim.disturbances import Disturbances
+from formation_mpc.sim.loop import run_steps
 
 __all__ = [
     "ROBUSTNESS_CASES",
@@ -137,9 +139,19 @@ def robustness_table(
         The path of ``robustness.md`` (``robustness.json`` beside it).
 
     Raises:
+        ConfigurationError: The run is too short for the delayed cases.
         OutputError: If ``out_dir`` cannot take the table.
         KeyboardInterrupt: If stopped, once the finished cases are written.
     """
+    longest = max(case.disturbances.input_delay for case in cases_for(scenario))
+    steps = run_steps(scenario.duration, scenario.mpc.step)
+    if steps <= longest:
+        raise ConfigurationError(
+            "duration",
+            f"{scenario.duration:g} s is {steps} step(s): the cases delay the input by up to "
+            f"{longest}, which such a run never applies; give at least "
+            f"{(longest + 1) * scenario.mpc.step:g} s",
+        )
     rows: list[dict[str, Any]] = []
     stopped = ""
     with results_folder(out_dir), StopRequests.active() as stops:
