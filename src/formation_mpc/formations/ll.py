@@ -13,7 +13,7 @@ from numpy.typing import NDArray
 from formation_mpc.core.errors import ConfigurationError
 from formation_mpc.formations.base import FormationModel, SymbolicParts, bearing_error
 
-__all__ = ["LLModel", "l_jk_range"]
+__all__ = ["LLModel", "l_jk_outside", "l_jk_range"]
 
 
 def l_jk_range(l_ij: float, l_ik: float, d: float) -> tuple[float, float]:
@@ -25,6 +25,13 @@ def l_jk_range(l_ij: float, l_ik: float, d: float) -> tuple[float, float]:
     """
     near, far = abs(l_ij - d), l_ij + d
     return max(0.0, l_ik - far, near - l_ik), l_ik + far
+
+
+def l_jk_outside(l_ij: float, l_ik: float, l_jk: float, d: float) -> tuple[float, float] | None:
+    """:func:`l_jk_range` if ``l_jk`` lies outside it (with a rounding slack), else None."""
+    lo, hi = l_jk_range(l_ij, l_ik, d)
+    slack = 1e-12 * (l_ij + l_ik + l_jk + d)
+    return None if lo - slack <= l_jk <= hi + slack else (lo, hi)
 
 
 class LLModel(FormationModel):
@@ -41,11 +48,10 @@ class LLModel(FormationModel):
     angle_states = (False, True, False, False)
 
     def _check_desired(self, desired: NDArray[np.float64], d: float) -> None:
-        """Refuse an ``l_jk`` that no placement gives (:func:`l_jk_range`)."""
+        """Refuse an ``l_jk`` that no placement gives (:func:`l_jk_outside`)."""
         l_ij, _, l_ik, l_jk = (float(v) for v in desired)
-        lo, hi = l_jk_range(l_ij, l_ik, d)
-        slack = 1e-12 * (l_ij + l_ik + l_jk + d)
-        if not lo - slack <= l_jk <= hi + slack:
+        if (out := l_jk_outside(l_ij, l_ik, l_jk, d)) is not None:
+            lo, hi = out
             raise ConfigurationError(
                 "desired",
                 f"no placement of the robots gives l_jk = {l_jk:g} m with l_ij = {l_ij:g} m, "

@@ -392,9 +392,8 @@ class FormationMPC:
         """
         t_start = time.perf_counter()
         t = measured_time(t)
-        poses_arr = measured_poses(poses, self.model.n_followers)
         track = self._preview(leader, self.preview_times(t))
-        return self.step_with_track(poses_arr, track, t_start)
+        return self.step_with_track(poses, track, t_start)  # which checks the poses
 
     def _preview(self, leader: LeaderPreview, times: NDArray[np.float64]) -> LeaderTrack:
         """The leader sampled at ``times``; a :class:`LeaderError` unless one sample per time."""
@@ -402,7 +401,7 @@ class FormationMPC:
 
     def step_with_track(
         self,
-        poses: NDArray[np.float64],
+        poses: ArrayLike,
         track: LeaderTrack,
         t_start: float | None = None,
         neighbors: NDArray[np.float64] | None = None,
@@ -424,8 +423,7 @@ class FormationMPC:
         """
         t_start = time.perf_counter() if t_start is None else t_start
         p = self._pack(self._ahead(poses), track, neighbors, obstacles)
-        command, info = self._conclude(p, self._solve(self._guess, p), t_start)
-        return command, info
+        return self._conclude(p, self._solve(self._guess, p), t_start)
 
     def _ahead(self, poses: ArrayLike) -> NDArray[np.float64]:
         """The measured poses checked, and where the commands in flight take them.

@@ -454,9 +454,7 @@ def _read_metrics(path: Path) -> dict[str, Any]:
         raise ResultsError(str(path), f"run section: {problem}")
     for key in _TEXT_KEYS:
         if key in metrics and not isinstance(metrics[key], str):
-            got = json.dumps(metrics[key])
-            got = got if len(got) <= 40 else got[:37] + "..."
-            raise ResultsError(str(path), f"{key}: expected a string, got {got}")
+            raise ResultsError(str(path), f"{key}: expected a string, got {_shown(metrics[key])}")
     return metrics
 
 

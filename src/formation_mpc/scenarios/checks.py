@@ -19,7 +19,7 @@ import numpy as np
 from formation_mpc.core.errors import ConfigurationError
 from formation_mpc.core.geometry import circle_meet
 from formation_mpc.formations import FormationModel, make_model
-from formation_mpc.formations.ll import l_jk_range
+from formation_mpc.formations.ll import l_jk_outside, l_jk_range
 from formation_mpc.leaders import Leader
 from formation_mpc.scenarios.disturbances import DisturbancesConfig
 from formation_mpc.scenarios.fields import Section, fmt, problem_error, within
@@ -104,9 +104,8 @@ def _ll_pattern_checks(formation: FormationConfig, d: float) -> list[tuple[str, 
     # j's centre = j's hand point - d (cos, sin)(j's heading): |leader - centre| takes every
     # value in [|l_ij - d|, l_ij + d] as j's heading turns
     near, far = abs(l_ij - d), l_ij + d
-    lo, hi = l_jk_range(l_ij, l_ik, d)
-    slack = 1e-12 * (l_ij + l_ik + l_jk + d)
-    if not lo - slack <= l_jk <= hi + slack:
+    lo, hi = l_jk_range(l_ij, l_ik, d)  # also quoted below, for the singular case
+    if l_jk_outside(l_ij, l_ik, l_jk, d) is not None:
         allowed = f"{fmt(lo)} <= l_jk <= {fmt(hi)} m" if lo > 0 else f"0 < l_jk <= {fmt(hi)} m"
         return [
             (

@@ -134,7 +134,7 @@ from formation_mpc.scenarios.team import (
     PatternConfig,
 )
 
-__all__ = ["Scenario", "changed_document", "validate_scenario"]
+__all__ = ["Scenario", "changed_document", "path_tokens", "validate_scenario"]
 
 
 def _not_too_many_obstacles(
@@ -470,11 +470,9 @@ class Scenario(Section):
         Raises:
             ScenarioError: If a path cannot be set or the result is invalid.
         """
-        doc = self.to_dict()
         items = dict(changes or {})
         items.update(kwargs)
-        for key, value in items.items():
-            _set_path(doc, key, plain(value))
+        doc = changed_document(self.to_dict(), items)
         return validate_scenario(doc, source=f"{self.name} (replaced {', '.join(items)})")
 
 
@@ -525,6 +523,17 @@ _SET_PATH = re.compile(
 )
 
 
+def path_tokens(key: str) -> list[str | int]:
+    """A dotted path's names and item numbers: ``followers[0].pose`` as ``followers, 0, pose``.
+
+    ``__`` separates as ``.`` does, and a name of digits is an item number.
+    """
+    return [
+        int(index) if index else int(name) if name.isdigit() else name
+        for index, name in _TOKEN.findall(key.replace("__", "."))
+    ]
+
+
 def _set_path(doc: dict[str, Any], key: str, value: Any) -> None:
     """Set ``value`` at the dotted path ``key`` of ``doc`` (``__`` also separates)."""
     dotted = key.replace("__", ".")
@@ -536,14 +545,7 @@ def _set_path(doc: dict[str, Any], key: str, value: Any) -> None:
         raise ScenarioError(
             [(key, "cannot set: not a dotted path such as mpc.horizon or followers[0].pose")]
         )
-    tokens: list[str | int] = []
-    for index, name in _TOKEN.findall(key.replace("__", ".")):
-        if index:
-            tokens.append(int(index))
-        elif name.isdigit():
-            tokens.append(int(name))
-        else:
-            tokens.append(name)
+    tokens = path_tokens(key)
     if not tokens:
         raise ScenarioError([(key, "cannot set: empty path")])
     node: Any = doc

@@ -49,6 +49,7 @@ from pydantic import (
 from formation_mpc.core.errors import ScenarioError
 from formation_mpc.core.textfile import FileTooLarge, read_text_limited
 from formation_mpc.scenarios import parse_number
+from formation_mpc.scenarios.document import path_tokens
 from formation_mpc.scenarios.errors import type_message
 from formation_mpc.scenarios.registry import MAX_FILE_BYTES, strict_yaml
 
@@ -418,7 +419,6 @@ def _size_problems(study: Study) -> list[tuple[str, str]]:
     return []
 
 
-_TOKEN = re.compile(r"\[(\d+)\]|([A-Za-z_]\w*)")
 #: What the start axis (and the samples' start components) set: a follower's pose.
 _START_TOKENS: tuple[str | int, ...] = ("followers", -1, "pose")
 
@@ -427,7 +427,7 @@ def _tokens(path: str) -> tuple[str | int, ...]:
     """``mpc.P[0]`` as ``("mpc", "P", 0)``; the start axis as a follower's pose (-1: any)."""
     if path == START_AXIS or path in START_SAMPLE_KEYS:
         return _START_TOKENS
-    return tuple(int(i) if i else name for i, name in _TOKEN.findall(path))
+    return tuple(path_tokens(path))
 
 
 def _covers(a: tuple[str | int, ...], b: tuple[str | int, ...]) -> bool:
